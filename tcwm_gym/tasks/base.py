@@ -60,6 +60,8 @@ class TaskSpec:
     """Distance threshold of the goal-reaching success test, where one is used."""
     source: str = ""
     """The simulator the task wraps."""
+    intrinsic_success: bool = False
+    """Whether ``is_success(None)`` is meaningful (the task has its own success test)."""
 
 
 @dataclass
