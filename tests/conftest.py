@@ -37,3 +37,47 @@ def make_episode(index: int, length: int = 6, size: int = 8, action_dim: int = 2
         success=bool(index % 2),
         accepted=accepted,
     )
+
+
+def write_dot_dataset(path, episodes: int = 4, length: int = 24, size: int = 16, seed: int = 0):
+    """A tiny real dynamical system: a dot on a canvas moved by 2-D velocity actions.
+
+    Frames, proprio (x, y, vx, vy) and actions are consistent with one another, so a world
+    model trained on it has something true to learn. Returns the dataset path.
+    """
+    from tcwm_gym.data import DatasetWriter
+    from tcwm_gym.data.format import Episode
+
+    rng = np.random.default_rng(seed)
+    meta = {"task": "wall", "policy": "random", "seed": seed, "image_size": size, "max_steps": length,
+            "policy_kwargs": {}, "version": "test"}
+    w = DatasetWriter(path, meta)
+    yy, xx = np.mgrid[0:size, 0:size]
+    for k in range(episodes):
+        pos = rng.uniform(3, size - 3, 2)
+        frames, proprio, actions, states = [], [], [], []
+        for _ in range(length):
+            a = rng.uniform(-1, 1, 2).astype(np.float32)
+            img = np.zeros((size, size, 3), np.uint8)
+            img[(xx - pos[0]) ** 2 + (yy - pos[1]) ** 2 <= 4] = (255, 80, 0)
+            frames.append(img)
+            proprio.append(np.r_[pos, a].astype(np.float32))
+            states.append(np.r_[pos, a])
+            actions.append(a)
+            pos = np.clip(pos + a, 2, size - 3)
+        w.add(Episode(index=k, seed=k, frames=np.stack(frames), proprio=np.stack(proprio),
+                      actions=np.stack(actions), states=np.stack(states),
+                      rewards=np.zeros(length, np.float32), probes={"proprio": np.stack(proprio)}))
+    return w.finalize()
+
+
+@pytest.fixture
+def dot_dataset(tmp_path):
+    """A small dot dataset with its random-encoder token cache: (dataset path, cache path)."""
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+
+    path = write_dot_dataset(tmp_path / "dots.h5", episodes=5, length=24, size=16)
+    enc = load_encoder("random", dim=24, grid=2, input_size=16, seed=0)
+    cache = embed_dataset(path, enc, progress=False)
+    return path, cache

@@ -99,7 +99,9 @@ def cmd_embed(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    kwargs = {"path": args.encoder_path} if args.encoder_path else {}
+    kwargs = {}
+    if args.encoder_path:  # DINOv2 takes a folder, EfficientNet a weights file
+        kwargs = {"path" if args.encoder.startswith("dinov2") else "weights_path": args.encoder_path}
     encoder = load_encoder(args.encoder, **kwargs)
     out = embed_dataset(args.path, encoder, out=args.out, batch_size=args.batch_size, progress=not args.no_progress)
     print(json.dumps({"path": str(out), "encoder": encoder.info.to_dict()}))

@@ -18,7 +18,9 @@ Example:
 from __future__ import annotations
 
 import abc
+import hashlib
 import math
+import os
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping
 
@@ -27,7 +29,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["EncoderInfo", "FrozenEncoder", "as_uint8_batch", "resize_batch", "conv_out_size"]
+__all__ = [
+    "EncoderInfo",
+    "FrozenEncoder",
+    "as_uint8_batch",
+    "conv_out_size",
+    "resize_batch",
+    "sha256_prefix",
+]
 
 
 @dataclass(frozen=True)
@@ -238,3 +247,12 @@ def conv_out_size(size: int, strides: list[int]) -> int:
     for s in strides:
         size = math.ceil(size / s)
     return size
+
+
+def sha256_prefix(path: str | os.PathLike, n: int = 8) -> str:
+    """First ``n`` hex digits of a file's sha256 (identifies weights in ``EncoderInfo``)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:n]

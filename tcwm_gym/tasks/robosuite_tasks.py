@@ -90,7 +90,7 @@ class RobosuiteTask(Task):
         from robosuite import load_composite_controller_config
 
         controller = load_composite_controller_config(robot="Panda")
-        arm_type = controller["body_parts"]["arms"]["right"]["type"]
+        arm_type = controller["body_parts"]["right"]["type"]
         if arm_type != "OSC_POSE":
             raise RuntimeError(f"expected robosuite's Panda default OSC_POSE arm, got {arm_type}")
         env = robosuite.make(

@@ -1,0 +1,86 @@
+"""Shared benchmark plumbing: machine/commit stamps, CSV + Markdown output."""
+
+from __future__ import annotations
+
+import csv
+import os
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any, Iterable
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table"]
+
+
+def machine() -> str:
+    """A short description of this machine: CPU model, cores, accelerator."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gpu = "no GPU"
+    try:
+        import torch
+
+        if torch.cuda.is_available():
+            gpu = torch.cuda.get_device_name(0)
+    except ImportError:
+        pass
+    return f"{cpu} x{os.cpu_count()} cores, {gpu}"
+
+
+def commit() -> str:
+    """The short git commit of the working tree, with '+dirty' when it has changes."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True).stdout.strip()
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def stamp(seed: int | None, **settings: Any) -> dict[str, Any]:
+    """Columns every benchmark row carries: machine, seed, commit, settings."""
+    return {"machine": machine(), "seed": seed, "commit": commit(),
+            "settings": " ".join(f"{k}={v}" for k, v in settings.items())}
+
+
+def markdown_table(rows: list[dict[str, Any]], columns: Iterable[str] | None = None) -> str:
+    """Render rows as a GitHub Markdown table (floats to 4 significant digits)."""
+    cols = list(columns or rows[0].keys())
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_results(name: str, rows: list[dict[str, Any]], title: str, notes: str = "",
+                  columns: Iterable[str] | None = None) -> tuple[Path, Path]:
+    """Write ``results/<name>.csv`` and ``results/<name>.md``; both atomically."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    cols = list(columns or rows[0].keys())
+    csv_path, md_path = RESULTS / f"{name}.csv", RESULTS / f"{name}.md"
+    tmp = csv_path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, csv_path)
+    tmp = md_path.with_suffix(".md.tmp")
+    tmp.write_text(f"# {title}\n\n{notes}\n\n" + markdown_table(rows, cols))
+    os.replace(tmp, md_path)
+    return csv_path, md_path
