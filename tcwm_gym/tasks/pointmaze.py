@@ -84,7 +84,7 @@ class PointMazeTask(Task):
         image_size=128,
         camera="topdown_free(lookat=(0,0,0), distance=5.0, elevation=-90, azimuth=90)",
         render_settings={
-            **{f"camera_{k}": v for k, v in CAMERA.items()},
+            **{f"camera_{k}": list(v) if isinstance(v, tuple) else v for k, v in CAMERA.items()},
             "shadows": False,
             "reflections": False,
             "goal_marker": False,

@@ -94,6 +94,7 @@ class PushTTask(Task):
         recipe="per episode 50/50: noisy scripted pushing or uniform random targets",
         success_threshold=SUCCESS_POSITION,
         source="gym-pusht gym_pusht/PushT-v0",
+        intrinsic_success=True,
     )
 
     def __init__(self, image_size: int = 128) -> None:

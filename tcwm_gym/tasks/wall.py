@@ -131,9 +131,9 @@ class WallTask(Task):
         camera="topdown_orthographic",
         render_settings={
             "canvas": CANVAS,
-            "background": (235, 235, 235),
-            "wall": (60, 60, 60),
-            "dot": (220, 40, 40),
+            "background": [235, 235, 235],  # lists, not tuples: they survive a JSON round trip
+            "wall": [60, 60, 60],
+            "dot": [220, 40, 40],
             "antialias": "disc edge coverage",
         },
         max_steps=50,

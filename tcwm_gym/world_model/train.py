@@ -84,6 +84,8 @@ class TrainConfig:
     """`auto` (CUDA when available), `cpu` or `cuda[:k]`."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
+    vis_steps: int = 300
+    """Steps of the visualisation-only pixel decoder trained after the model (0: none)."""
 
 
 def _device(name: str) -> torch.device:
@@ -280,4 +282,11 @@ def train(cfg: TrainConfig, model_overrides: dict[str, Any] | None = None, progr
     trainer = Trainer(cfg, mcfg)
     if cfg.resume:
         trainer.load()
-    return trainer.fit(progress=progress)
+    summary = trainer.fit(progress=progress)
+    if cfg.vis_steps > 0 and trainer.epoch >= cfg.epochs:
+        from tcwm_gym.world_model.visual import train_visual_decoder
+
+        ckpts = [trainer.out / n for n in ("last.safetensors", "best.safetensors") if (trainer.out / n).exists()]
+        summary.update(train_visual_decoder(ckpts, cfg.dataset, trainer.cache.path, trainer.train_idx.tolist(),
+                                            steps=cfg.vis_steps, seed=cfg.seed, progress=progress))
+    return summary

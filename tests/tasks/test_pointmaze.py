@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -47,7 +48,8 @@ def test_spec_and_cheap_constructor():
     assert spec.family == "navigation" and spec.max_steps == 100 and spec.default_policy == "random"
     assert spec.success_threshold == 0.5 and "PointMaze_UMaze-v3" in spec.source
     assert spec.render_settings["camera_elevation"] == -90.0
-    assert spec.render_settings["goal_marker"] is False
+    assert spec.render_settings["goal_marker"] is False and spec.intrinsic_success is False
+    assert json.loads(json.dumps(dict(spec.render_settings))) == dict(spec.render_settings)
     t = make_task("pointmaze", image_size=32)
     assert t.spec.image_size == 32 and task_spec("pointmaze").image_size == 128
     assert t._env is None  # the simulator is built on first use

@@ -35,7 +35,7 @@ def test_spec_and_cheap_constructor():
     spec = task_spec("pusht")
     assert (spec.action_dim, spec.proprio_dim, spec.state_dim) == (2, 5, 10)
     assert spec.family == "pushing" and spec.default_policy == "mixed" and spec.max_steps == 200
-    assert spec.success_threshold == 20.0 and "PushT-v0" in spec.source
+    assert spec.success_threshold == 20.0 and "PushT-v0" in spec.source and spec.intrinsic_success
     t = make_task("pusht", image_size=40)
     assert t.spec.image_size == 40 and task_spec("pusht").image_size == 128 and t._env is None
     with pytest.raises(RuntimeError, match="reset"):

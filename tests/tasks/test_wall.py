@@ -27,6 +27,7 @@ def test_spec_and_registry():
     assert (spec.action_dim, spec.proprio_dim, spec.state_dim) == (2, 4, 4)
     assert spec.family == "navigation" and spec.max_steps == 50 and spec.default_policy == "random"
     assert spec.success_threshold == 4.5 and spec.image_size == 128 and spec.recipe
+    assert spec.intrinsic_success is False  # success needs a goal
     t = make_task("wall", image_size=40)
     assert isinstance(t, WallTask) and t.spec.image_size == 40
     assert task_spec("wall").image_size == 128

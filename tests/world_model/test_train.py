@@ -18,7 +18,7 @@ SMALL = dict(num_hist=2, frameskip=2, d_z=16, d_s=4, pred_depth=1, pred_heads=2,
 
 def _cfg(ds, cache, out, **kw):
     base = dict(dataset=str(ds), cache=str(cache), out=str(out), epochs=3, steps_per_epoch=5, batch_size=8,
-                val_batches=2, log_every=1, seed=0)
+                val_batches=2, log_every=1, seed=0, vis_steps=0)
     base.update(kw)
     return TrainConfig(**base)
 
