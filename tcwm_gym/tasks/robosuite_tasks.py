@@ -215,7 +215,24 @@ class RobosuiteTask(Task):
         return _quat_wxyz_to_xyzw(self.env.sim.data.body_xquat[self._object_body_id])
 
     def object_mat(self) -> np.ndarray:
+        """Rotation matrix of the manipulated object (world frame)."""
         return np.array(self.env.sim.data.body_xmat[self._object_body_id]).reshape(3, 3)
+
+    @property
+    def _object_joint(self) -> str:
+        raise NotImplementedError
+
+    def set_object_pose(self, pos: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
+        """Teleport the manipulated object (free joint) and recompute kinematics.
+
+        Used to construct test states, e.g. a cube held high above the table.
+        """
+        q = np.array(self.env.sim.data.get_joint_qpos(self._object_joint), dtype=np.float64)
+        q[:3] = pos
+        if quat_wxyz is not None:
+            q[3:7] = quat_wxyz
+        self.env.sim.data.set_joint_qpos(self._object_joint, q)
+        self.env.sim.forward()
 
     def goal_vector(self) -> np.ndarray:
         raise NotImplementedError
@@ -308,6 +325,10 @@ class LiftTask(RobosuiteTask):
     def _object_body_id(self) -> int:
         return self.env.cube_body_id
 
+    @property
+    def _object_joint(self) -> str:
+        return self.env.cube.joints[0]
+
     def goal_vector(self) -> np.ndarray:
         """Grip-site-to-cube vector (robosuite's ``gripper_to_cube_pos``)."""
         return self.object_pos() - self.eef_pos()
@@ -329,6 +350,10 @@ class CanTask(RobosuiteTask):
     def _object_body_id(self) -> int:
         env = self.env
         return env.obj_body_id[env.objects[env.object_id].name]
+
+    @property
+    def _object_joint(self) -> str:
+        return self.env.objects[self.env.object_id].joints[0]
 
     def target_pos(self) -> np.ndarray:
         """Centre of the can's section of the target bin (bottom height)."""
@@ -355,6 +380,10 @@ class SquareTask(RobosuiteTask):
     def _object_body_id(self) -> int:
         env = self.env
         return env.obj_body_id[env.nuts[env.nut_id].name]
+
+    @property
+    def _object_joint(self) -> str:
+        return self.env.nuts[self.env.nut_id].joints[0]
 
     def handle_pos(self) -> np.ndarray:
         """Position of the nut's handle site (where it is grasped)."""

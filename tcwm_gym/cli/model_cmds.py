@@ -1,0 +1,61 @@
+"""``tcwm train | eval``: the world-model side of the pipeline."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+
+from tcwm_gym.config import add_config_args, config_from_args
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the world-model subcommands to the ``tcwm`` parser."""
+    from tcwm_gym.world_model.config import ModelConfig
+    from tcwm_gym.world_model.train import TrainConfig
+
+    p = sub.add_parser("train", help="train a TC-WM (or baseline) world model on cached embeddings",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("dataset", help="dataset .h5 (run `tcwm embed` on it first)")
+    g = p.add_argument_group("training")
+    add_config_args(g, TrainConfig, skip=("dataset",))
+    g = p.add_argument_group("model (override the profile)")
+    add_config_args(g, ModelConfig)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("eval", help="held-out evaluation of a checkpoint: rollout error, probes, figures")
+    p.add_argument("checkpoint", help="checkpoint .safetensors")
+    p.add_argument("dataset", help="the dataset it was trained on (validation episodes are used)")
+    p.add_argument("--cache", default=None, help="token cache (default: <dataset>.<encoder>.emb.h5)")
+    p.add_argument("--out", default=None, help="output folder (default: <checkpoint dir>/eval)")
+    p.add_argument("--horizons", type=int, default=10, help="open-loop horizons 1..K (model steps)")
+    p.add_argument("--max-windows", type=int, default=256, help="validation windows evaluated")
+    p.add_argument("--seed", type=int, default=0, help="seed of the window sample")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=cmd_eval)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from tcwm_gym.world_model.config import ModelConfig
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    cfg = config_from_args(TrainConfig, args, dataset=args.dataset)
+    given = {f.name for f in dataclasses.fields(ModelConfig)} & set(vars(args))
+    overrides = {k: getattr(args, k) for k in given}
+    summary = train(cfg, overrides, progress=not args.no_progress)
+    print(json.dumps(summary, default=str))
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from tcwm_gym.world_model.evaluate import evaluate
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    metrics = evaluate(args.checkpoint, args.dataset, cache=args.cache, out_dir=args.out, horizons=args.horizons,
+                       max_windows=args.max_windows, seed=args.seed, progress=not args.no_progress)
+    print(json.dumps({k: metrics[k] for k in ("out_dir", "summary") if k in metrics}, default=str))
+    return 0
