@@ -189,7 +189,7 @@ class LiftScriptedPolicy(RobosuiteScriptedPolicy):
 class CanScriptedPolicy(RobosuiteScriptedPolicy):
     """Grasp the can, carry it high over the bin wall, lower it into its section, release."""
 
-    phases = ("approach", "descend", "grasp", "lift", "carry", "lower", "release", "retreat", "recover")
+    phases = ("approach", "descend", "grasp", "lift", "carry", "lower", "release", "retreat")
     carry_z = 1.06
 
     def _setup(self, task) -> None:

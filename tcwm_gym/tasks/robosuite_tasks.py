@@ -19,7 +19,6 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import logging
 from typing import Any, ClassVar
 
 import numpy as np
@@ -27,8 +26,6 @@ import numpy as np
 from tcwm_gym.tasks.base import StepResult, Task, TaskSpec
 
 __all__ = ["RobosuiteTask", "LiftTask", "CanTask", "SquareTask", "RENDER_SETTINGS"]
-
-log = logging.getLogger(__name__)
 
 RENDER_SETTINGS: dict[str, Any] = {"shadows": False, "reflections": False, "skybox": True}
 """Fixed MuJoCo scene flags for every robosuite frame (data and deployment alike)."""
@@ -63,13 +60,18 @@ class RobosuiteTask(Task):
     """
 
     env_name: ClassVar[str]
-    env_kwargs: ClassVar[dict[str, Any]] = {}
     spec: ClassVar[TaskSpec]
 
-    def __init__(self, image_size: int = 128) -> None:
+    def __init__(self, image_size: int = 128, terminate_on_success: bool = True) -> None:
+        """Args:
+            image_size: side of the square RGB frame.
+            terminate_on_success: end the episode (``terminated=True``) at the first success,
+                as robomimic's demonstrations do; ``False`` runs to ``max_steps``.
+        """
         if image_size < 16:
             raise ValueError(f"image_size must be >= 16, got {image_size}; pass e.g. image_size=128")
         self.spec = dataclasses.replace(type(self).spec, image_size=int(image_size))
+        self.terminate_on_success = bool(terminate_on_success)
         self._env: Any = None
 
     # -- simulator ---------------------------------------------------------------
@@ -110,7 +112,6 @@ class RobosuiteTask(Task):
             reward_shaping=False,
             hard_reset=False,  # reuse the compiled model: reset ~10x faster, same layout
             seed=0,  # fixes the model-time randomness (e.g. the Lift cube's size)
-            **self.env_kwargs,
         )
         low, high = env.action_spec
         if low.shape != (self.spec.action_dim,) or not (np.all(low == -1) and np.all(high == 1)):
@@ -138,10 +139,13 @@ class RobosuiteTask(Task):
     def step(self, action: np.ndarray) -> StepResult:
         a = self.check_action(action)
         _, reward, _, info = self.env.step(a)
+        # mj_step leaves positions one substep behind qpos; refresh them so that frames,
+        # proprio and success are functions of get_state() (and match after set_state).
+        self.env.sim.forward()
         success = bool(self.env._check_success())
         info = dict(info)
         info["success"] = success
-        return StepResult(reward=float(reward), terminated=False, info=info)
+        return StepResult(reward=float(reward), terminated=success and self.terminate_on_success, info=info)
 
     # -- observations --------------------------------------------------------------
     def _configure_renderer(self) -> None:
@@ -174,9 +178,7 @@ class RobosuiteTask(Task):
             "robot0_joint_vel": data.qvel[robot._ref_joint_vel_indexes],
             "robot0_eef_pos": data.site_xpos[site],
             # The legacy key is the eef *body* orientation; the site key is the grip site.
-            "robot0_eef_quat": T.convert_quat(
-                self.env.sim.data.get_body_xquat(robot.robot_model.eef_name["right"]), to="xyzw"
-            ),
+            "robot0_eef_quat": T.convert_quat(data.get_body_xquat(robot.robot_model.eef_name["right"]), "xyzw"),
             "robot0_eef_quat_site": T.mat2quat(data.site_xmat[site].reshape(3, 3)),
             "robot0_gripper_qpos": data.qpos[robot._ref_gripper_joint_pos_indexes["right"]],
             "robot0_gripper_qvel": data.qvel[robot._ref_gripper_joint_vel_indexes["right"]],
@@ -184,9 +186,7 @@ class RobosuiteTask(Task):
 
     def proprio(self) -> np.ndarray:
         d = self.proprio_dict()
-        return np.concatenate([np.asarray(d[k], dtype=np.float64) for k, _ in PROPRIO_KEYS]).astype(
-            np.float32
-        )
+        return np.concatenate([d[k] for k, _ in PROPRIO_KEYS]).astype(np.float32)
 
     # -- poses used by probes and scripted policies ------------------------------
     def eef_pos(self) -> np.ndarray:
@@ -298,6 +298,9 @@ class RobosuiteTask(Task):
             self._env = None
 
 
+# state_dim = time + qpos + qvel + 2 gripper-command values; qpos holds the Panda's 7 arm
+# and 2 finger joints plus a 7-D free joint per object in the model (Can's scene keeps all
+# four grocery objects, Square's both nuts, parked out of the way).
 _COMMON = dict(
     family="manipulation",
     action_dim=7,
@@ -306,6 +309,7 @@ _COMMON = dict(
     render_settings=RENDER_SETTINGS,
     default_policy="scripted",
     source="robosuite 1.5.2 (Panda, OSC_POSE)",
+    intrinsic_success=True,
 )
 
 

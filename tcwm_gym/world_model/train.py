@@ -33,6 +33,7 @@ import tcwm_gym
 from tcwm_gym.data.dataset import OfflineDataset, episode_split
 from tcwm_gym.data.embed import EmbeddingCache, embedding_path
 from tcwm_gym.world_model.checkpoint import save_checkpoint
+from tcwm_gym.world_model.distributed import LossModule, init_distributed, is_main
 from tcwm_gym.world_model.config import ModelConfig, get_profile
 from tcwm_gym.world_model.model import WorldModel
 from tcwm_gym.world_model.windows import Normalizer, WindowSampler, load_episodes
@@ -102,6 +103,10 @@ class Trainer:
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         self.device = _device(cfg.device)
+        self.dist = init_distributed(self.device)
+        if self.dist.enabled and self.device.type == "cuda":
+            self.device = torch.device("cuda", self.dist.local_rank)
+        self.main = is_main(self.dist)
         self.ds = OfflineDataset(cfg.dataset)
         cache_path = cfg.cache or embedding_path(cfg.dataset, cfg.encoder)
         self.cache = EmbeddingCache(cache_path, dataset=self.ds)
@@ -121,9 +126,15 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.model = WorldModel(model_cfg, token_dim=self.cache.dim, num_tokens=self.cache.num_tokens,
                                 proprio_dim=self.ds.proprio_dim, action_dim=self.ds.action_dim).to(self.device)
+        self.loss_fn: torch.nn.Module = LossModule(self.model)
+        if self.dist.enabled:
+            from torch.nn.parallel import DistributedDataParallel
+
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.loss_fn = DistributedDataParallel(self.loss_fn, device_ids=ids)
         params = [p for p in self.model.parameters() if p.requires_grad]
         self.opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-        per_epoch = len(self.train_windows) // cfg.batch_size or 1
+        per_epoch = (len(self.train_windows) // cfg.batch_size) // self.dist.world_size or 1
         self.steps_per_epoch = min(per_epoch, cfg.steps_per_epoch or per_epoch)
         self.total_steps = self.steps_per_epoch * cfg.epochs
         self.epoch, self.step, self.best_val = 0, 0, math.inf
@@ -160,6 +171,8 @@ class Trainer:
 
     # -- persistence -------------------------------------------------------------
     def save(self, val: dict[str, float]) -> None:
+        if not self.main:
+            return
         head = self.header({"val": val})
         save_checkpoint(self.out / "last.safetensors", self.model.state_dict(), head)
         if val["total"] < self.best_val:
@@ -190,6 +203,23 @@ class Trainer:
     def _to(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
+    def _out_of_time(self, t_start: float) -> bool:
+        """The --max-minutes decision, taken on rank 0 and shared so all ranks stop together."""
+        stop = self.cfg.max_minutes is not None and (time.time() - t_start) / 60 > self.cfg.max_minutes
+        if self.dist.enabled:
+            import torch.distributed as dist
+
+            flag = torch.tensor([float(stop)], device=self.device)
+            dist.broadcast(flag, src=0)
+            stop = bool(flag.item())
+        return stop
+
+    def _rank_batches(self, rng: np.random.Generator):
+        """This rank's share of the epoch's seeded batch order (all batches on 1 process)."""
+        for j, batch in enumerate(self.train_windows.batches(self.cfg.batch_size, rng)):
+            if j % self.dist.world_size == self.dist.rank:
+                yield batch
+
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
         self.model.eval()
@@ -208,25 +238,27 @@ class Trainer:
 
     def fit(self, progress: bool = True) -> dict[str, Any]:
         cfg = self.cfg
-        (self.out / "config.json").write_text(json.dumps(
-            {"train": dataclasses.asdict(cfg), "model": dataclasses.asdict(self.mcfg)}, indent=2))
-        log_path = self.out / "log.csv"
+        log_path = self.out / ("log.csv" if self.main else f"log.rank{self.dist.rank}.csv")
+        if self.main:
+            (self.out / "config.json").write_text(json.dumps(
+                {"train": dataclasses.asdict(cfg), "model": dataclasses.asdict(self.mcfg)}, indent=2))
         new_log = not log_path.exists() or self.step == 0
         fh = log_path.open("w" if new_log else "a", newline="")
         writer: csv.DictWriter | None = None
         t_start = time.time()
         self.model.train()
-        bar = tqdm(total=self.total_steps, initial=self.step, desc=f"train {self.mcfg.method}", disable=not progress)
+        bar = tqdm(total=self.total_steps, initial=self.step, desc=f"train {self.mcfg.method}",
+                   disable=not (progress and self.main))
         val: dict[str, float] = {}
         try:
             while self.epoch < cfg.epochs:
                 rng = np.random.default_rng([cfg.seed, self.epoch])
-                for i, batch in enumerate(self.train_windows.batches(cfg.batch_size, rng)):
+                for i, batch in enumerate(self._rank_batches(rng)):
                     if i >= self.steps_per_epoch:
                         break
                     for g in self.opt.param_groups:
                         g["lr"] = self.lr_at(self.step)
-                    total, terms = self.model.loss(self._to(batch))
+                    total, terms = self.loss_fn(self._to(batch))
                     self.opt.zero_grad(set_to_none=True)
                     total.backward()
                     torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
@@ -248,7 +280,7 @@ class Trainer:
                 self.history.append(row)
                 self.save(val)
                 log.info("epoch %d: val %s", self.epoch, {k: round(v, 4) for k, v in val.items()})
-                if cfg.max_minutes is not None and (time.time() - t_start) / 60 > cfg.max_minutes:
+                if self._out_of_time(t_start):
                     log.warning("stopping after %.1f min (--max-minutes); --resume continues", (time.time() - t_start) / 60)
                     break
         finally:
@@ -283,7 +315,8 @@ def train(cfg: TrainConfig, model_overrides: dict[str, Any] | None = None, progr
     if cfg.resume:
         trainer.load()
     summary = trainer.fit(progress=progress)
-    if cfg.vis_steps > 0 and trainer.epoch >= cfg.epochs:
+    summary["world_size"] = trainer.dist.world_size
+    if cfg.vis_steps > 0 and trainer.epoch >= cfg.epochs and trainer.main:
         from tcwm_gym.world_model.visual import train_visual_decoder
 
         ckpts = [trainer.out / n for n in ("last.safetensors", "best.safetensors") if (trainer.out / n).exists()]

@@ -1,0 +1,29 @@
+"""A real 2-process CPU (gloo) data-parallel training run under torchrun."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from tcwm_gym.world_model.checkpoint import read_checkpoint
+
+
+def test_torchrun_two_process_gloo(dot_dataset, tmp_path):
+    ds, cache = dot_dataset
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "tcwm_gym.cli", "train", str(ds), "--cache", str(cache), "--out", str(out),
+           "--epochs", "2", "--batch-size", "8", "--steps-per-epoch", "3", "--val-batches", "1",
+           "--vis-steps", "0", "--num-hist", "2", "--frameskip", "2", "--d-z", "16", "--d-s", "4",
+           "--pred-depth", "1", "--pred-heads", "2", "--pred-mlp-dim", "32", "--no-progress"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+    assert res.returncode == 0, res.stderr[-2000:]
+    summaries = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    assert len(summaries) == 2 and all(s["world_size"] == 2 for s in summaries)
+    # Both ranks took the same number of synchronised steps; only rank 0 wrote the checkpoint.
+    assert summaries[0]["step"] == summaries[1]["step"] == 6
+    _, head = read_checkpoint(out / "last.safetensors")
+    assert head["train"]["step"] == 6 and (out / "log.csv").exists()
