@@ -108,6 +108,7 @@ class ValidationPass:
         self.pending: list[dict[str, object]] = []
         self.rows: dict[str, list[np.ndarray]] = {}
         self.strip: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        self._results: dict[str, np.ndarray] | None = None
 
     # -- frames ------------------------------------------------------------------------------
     def run(self, ds: OfflineDataset, emb: EmbeddingCache, episodes: np.ndarray, progress: bool) -> None:
@@ -222,6 +223,8 @@ class ValidationPass:
         """Per-window arrays in window-id order (empty dict when no window was evaluated)."""
         if not self.rows:
             return {}
-        out = {k: np.concatenate(v) for k, v in self.rows.items()}
-        order = np.argsort(out["id"])
-        return {k: v[order] for k, v in out.items()}
+        if self._results is None:
+            out = {k: np.concatenate(v) for k, v in self.rows.items()}
+            order = np.argsort(out["id"])
+            self._results = {k: v[order] for k, v in out.items()}
+        return self._results

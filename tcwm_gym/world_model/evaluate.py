@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache, embedding_path
-from tcwm_gym.world_model import figures
+from tcwm_gym.world_model import figures as figs
 from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
 from tcwm_gym.world_model.eval_metrics import latent_utilisation
 from tcwm_gym.world_model.eval_rollout import FrameSet, ValidationPass, encode_episode, episode_targets
@@ -46,7 +46,8 @@ log = logging.getLogger(__name__)
 
 def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | None = None,
              out_dir: str | Path | None = None, horizons: int = 10, max_windows: int = 256, seed: int = 0,
-             progress: bool = True, probe_frames: int = 20000, device: str = "cpu") -> dict[str, Any]:
+             progress: bool = True, probe_frames: int = 20000, device: str = "cpu",
+             figures: bool = True) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on the validation episodes of ``dataset``; write metrics and figures.
 
     Args:
@@ -60,6 +61,7 @@ def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | No
         progress: show progress bars.
         probe_frames: cap on training frames (seeded sample, spread over episodes) used to fit probes.
         device: torch device of the model.
+        figures: also draw the PNG figures (the JSON / CSV files are always written).
 
     Returns:
         The metrics (also in ``metrics.json``); undefined values are NaN here and ``null`` in the file.
@@ -118,7 +120,7 @@ def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | No
                            "image_psnr": _nanmean(val.results().get("psnr_ceiling"))},
     }
     metrics["summary"] = _summary(metrics)
-    metrics["files"] = _write_outputs(out, metrics, val, strip, z_v, wm, checkpoint)
+    metrics["files"] = _write_outputs(out, metrics, val, strip if figures else None, z_v, wm, checkpoint)
     log.info("eval %s: %s", checkpoint, metrics["summary"])
     return _plain(metrics)
 
@@ -259,8 +261,9 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def _write_outputs(out: Path, m: dict[str, Any], val: ValidationPass, strip: list[int], z_v: np.ndarray,
+def _write_outputs(out: Path, m: dict[str, Any], val: ValidationPass, strip: list[int] | None, z_v: np.ndarray,
                    wm: TCWMWorldModel, ckpt: Path) -> dict[str, str]:
+    """Write the CSVs, the figures (unless ``strip`` is None) and, last, metrics.json."""
     out.mkdir(parents=True, exist_ok=True)
     r = m["rollout"]
     rows = []
@@ -278,16 +281,16 @@ def _write_outputs(out: Path, m: dict[str, Any], val: ValidationPass, strip: lis
                 prow.append({"protocol": proto, "features": feat, "target": g, "r2": s["r2"],
                              "r2_std": s.get("r2_std", float("nan")), "rmse": s["rmse"], "dims": s["dims"]})
     _atomic_text(files["probes_csv"], _csv_text(prow))
-    k = m["horizons"]
-    labels = ["t0 (recon)" if val.decode else "t0"] + [f"+{h}" for h in range(1, k + 1)]
-    shots = [val.strip[w] for w in strip if w in val.strip]
-    files["rollout_strip"] = figures.rollout_strip(out / "rollout_strip.png", [s[0] for s in shots],
-                                                   [s[1] for s in shots], labels)
-    files["rollout_error"] = figures.rollout_error(out / "rollout_error.png", r)
-    files["latent_std"] = figures.latent_std(out / "latent_std.png", z_v.std(axis=0), wm.task_dims)
-    curves = figures.training_curves(out / "training_curves.png", ckpt.parent / "log.csv")
-    if curves is not None:
-        files["training_curves"] = curves
+    if strip is not None:
+        labels = ["t0 (recon)" if val.decode else "t0"] + [f"+{h}" for h in range(1, m["horizons"] + 1)]
+        shots = [val.strip[w] for w in strip if w in val.strip]
+        files["rollout_strip"] = figs.rollout_strip(out / "rollout_strip.png", [s[0] for s in shots],
+                                                    [s[1] for s in shots], labels)
+        files["rollout_error"] = figs.rollout_error(out / "rollout_error.png", r)
+        files["latent_std"] = figs.latent_std(out / "latent_std.png", z_v.std(axis=0), wm.task_dims)
+        curves = figs.training_curves(out / "training_curves.png", ckpt.parent / "log.csv")
+        if curves is not None:
+            files["training_curves"] = curves
     files["metrics_json"] = out / "metrics.json"
     m["files"] = {k: str(v) for k, v in files.items()}
     _atomic_text(files["metrics_json"], json.dumps(_plain(m, nan_as_none=True), indent=2, allow_nan=False))

@@ -48,7 +48,7 @@ def test_cem_converges_on_a_quadratic_and_calls_once_per_iteration():
     assert len(rec.calls) == cfg.iterations == info["iterations"]
     assert all(a.shape == (cfg.samples, 5, 2) for a, _ in rec.calls)
     assert all(float(a.abs().max()) <= 1.0 for a, _ in rec.calls)  # clipped to the action box
-    assert info["cost"] == pytest.approx(min(float(c.min()) for c in [rec.calls[-1][1]]))
+    assert info["cost"] == pytest.approx(float(rec.calls[-1][1].min()))
     assert len(info["costs"]) == cfg.iterations and info["costs"][-1] < info["costs"][0]
     assert info["time_s"] > 0
 

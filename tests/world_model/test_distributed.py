@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import csv
 import os
 import subprocess
 import sys
@@ -21,9 +21,12 @@ def test_torchrun_two_process_gloo(dot_dataset, tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
     assert res.returncode == 0, res.stderr[-2000:]
-    summaries = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
-    assert len(summaries) == 2 and all(s["world_size"] == 2 for s in summaries)
-    # Both ranks took the same number of synchronised steps; only rank 0 wrote the checkpoint.
-    assert summaries[0]["step"] == summaries[1]["step"] == 6
+    # Both ranks took the same synchronised steps (each on its half of the batches);
+    # rank 0 wrote the checkpoint and log.csv, rank 1 only its own log.
+    steps = []
+    for name in ("log.csv", "log.rank1.csv"):
+        rows = list(csv.DictReader((out / name).open()))
+        steps.append([int(r["step"]) for r in rows if r["split"] == "val"])
+    assert steps[0] == steps[1] == [3, 6]
     _, head = read_checkpoint(out / "last.safetensors")
-    assert head["train"]["step"] == 6 and (out / "log.csv").exists()
+    assert head["train"]["step"] == 6 and not (out / "last.rank1.safetensors").exists()

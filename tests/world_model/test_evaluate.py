@@ -16,7 +16,7 @@ from tcwm_gym.encoders import load_encoder
 from tcwm_gym.world_model import load_world_model
 from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
 from tcwm_gym.world_model.eval_metrics import latent_variance
-from tcwm_gym.world_model.evaluate import evaluate
+from tcwm_gym.world_model.evaluate import evaluate, select_windows
 from tcwm_gym.world_model.train import TrainConfig, train
 from tcwm_gym.world_model.windows import group_actions, load_episodes
 
@@ -155,12 +155,17 @@ def test_output_files(run):
 
 def test_deterministic_under_seed(run, tmp_path):
     _, path, _, ckpt, _ = run
-    a = evaluate(ckpt, path, out_dir=tmp_path / "a", horizons=2, max_windows=8, seed=3, progress=False)
-    b = evaluate(ckpt, path, out_dir=tmp_path / "b", horizons=2, max_windows=8, seed=3, progress=False)
+    kw = dict(horizons=2, max_windows=8, seed=3, progress=False, figures=False)
+    a = evaluate(ckpt, path, out_dir=tmp_path / "a", **kw)
+    b = evaluate(ckpt, path, out_dir=tmp_path / "b", **kw)
     for key in ("windows", "rollout", "probes", "latent", "reconstruction"):
         assert json.dumps(a[key]) == json.dumps(b[key])
-    c = evaluate(ckpt, path, out_dir=tmp_path / "c", horizons=2, max_windows=8, seed=4, progress=False)
-    assert c["windows"]["evaluated"] != a["windows"]["evaluated"]
+    assert not (tmp_path / "a" / "rollout_strip.png").exists() and (tmp_path / "a" / "metrics.json").exists()
+    lengths = np.array([24, 24])
+    w3 = select_windows(lengths, 2, 2, 2, 8, np.random.default_rng(3))
+    assert w3 == select_windows(lengths, 2, 2, 2, 8, np.random.default_rng(3))
+    assert w3 != select_windows(lengths, 2, 2, 2, 8, np.random.default_rng(4))
+    assert select_windows(np.array([4]), 2, 2, 2, 8, np.random.default_rng(0)) == []  # too short for one step
 
 
 def test_mismatches_raise_one_line_value_errors(run, tmp_path):
@@ -183,10 +188,11 @@ def test_mismatches_raise_one_line_value_errors(run, tmp_path):
 def test_baselines_skip_what_they_do_not_define(run, method):
     root, path, cache, _, _ = run
     ckpt = _train(root, path, cache, method=method)
-    m = evaluate(ckpt, path, horizons=2, max_windows=8, progress=False)
+    m = evaluate(ckpt, path, horizons=2, max_windows=8, progress=False, figures=method == "muzero")
     assert math.isnan(m["reconstruction"]["embedding_nmse"])
     assert "z_s" not in m["probes"]["train_to_val"] and "tokens" in m["probes"]["train_to_val"]
     assert _finite(m["rollout"]["latent_nmse"][0]) and _finite(m["latent"]["effective_rank"])
     # dinowm decodes its (joint-embedding) latent; muzero has no embedding read-out
     assert _finite(m["rollout"]["ssim"][0]) == (method == "dinowm")
-    assert (ckpt.parent / "eval" / "rollout_strip.png").stat().st_size > 0
+    if method == "muzero":  # the strip without decoded frames still shows the ground truth
+        assert (ckpt.parent / "eval" / "rollout_strip.png").stat().st_size > 0
