@@ -187,7 +187,8 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
     use_head = alpha_proprio > 0 and not dinowm
     if use_head:
         if wm.model.proprio_head is None:
-            raise ValueError("alpha_proprio > 0 needs a model with a proprio head (tcwm with use_sdyn); set alpha_proprio=0")
+            raise ValueError("alpha_proprio > 0 needs a model with a proprio head (tcwm with use_sdyn); "
+                             "set alpha_proprio=0")
         if goal_proprio is None:
             raise ValueError("alpha_proprio > 0 needs goal_proprio (the goal's raw proprio vector)")
         gp = wm.proprio_norm(torch.as_tensor(np.asarray(goal_proprio, np.float32), device=dev).reshape(1, -1))

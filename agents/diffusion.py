@@ -36,7 +36,8 @@ class DDPMSchedule:
 
     Args:
         num_steps: diffusion steps T.
-        schedule: ``"cosine"`` (squared-cosine alpha-bar, s = 0.008) or ``"linear"`` (beta 1e-4 .. 0.02, scaled to T).
+        schedule: ``"cosine"`` (squared-cosine alpha-bar, s = 0.008, betas capped at 0.999) or
+            ``"linear"`` (DDPM's beta 1e-4 .. 0.02 at T = 1000, both scaled by 1000 / T, the end capped at 0.5).
         device: torch device of the tables.
     """
 
@@ -50,7 +51,7 @@ class DDPMSchedule:
             betas = (1 - f[1:] / f[:-1]).clamp(max=0.999)
         elif schedule == "linear":
             scale = 1000.0 / num_steps  # keeps the total noise of the 1000-step DDPM schedule
-            betas = torch.linspace(1e-4 * scale, 0.02 * scale, num_steps, dtype=torch.float64).clamp(max=0.999)
+            betas = torch.linspace(1e-4 * scale, min(0.02 * scale, 0.5), num_steps, dtype=torch.float64)
         else:
             raise ValueError(f"schedule={schedule!r}; use 'cosine' or 'linear'")
         self.num_steps, self.schedule = int(num_steps), schedule
@@ -92,7 +93,9 @@ class DDPMSchedule:
             t: the current step index (the same for the whole batch).
             eps: the network's noise estimate at ``(xt, t)``.
             generator: RNG of the added noise.
-            clip: clamp the implied ``x0`` to ``[-clip, clip]`` (actions: 1).
+            clip: clamp the implied ``x0`` to ``[-clip, clip]`` (actions: 1). Needed with few steps:
+                the last cosine beta is 0.999, so the first reverse step multiplies the noise
+                estimate's error by ``1 / sqrt(1 - 0.999) ~ 32`` unless ``x0`` is bounded.
         """
         x0 = self.predict_x0(xt, t, eps)
         if clip is not None:

@@ -38,6 +38,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_eval)
 
+    from tcwm_gym.defaults import RECIPES
+
+    p = sub.add_parser("build-default", help="rebuild a task's shipped default checkpoint (collect, embed, train, eval)")
+    p.add_argument("task", choices=list(RECIPES), help="task id")
+    p.add_argument("--work-dir", default="runs/defaults", help="where the dataset, cache and run are kept")
+    p.add_argument("--seed", type=int, default=0, help="seed of data, split and training")
+    p.add_argument("--out", default=None, help="destination (default: the package's assets/checkpoints/<task>.safetensors)")
+    p.add_argument("--episodes", type=int, default=None, help="override the recipe's episode count")
+    p.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=cmd_build_default)
+
 
 def cmd_train(args: argparse.Namespace) -> int:
     from tcwm_gym.world_model.config import ModelConfig
@@ -58,4 +70,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     metrics = evaluate(args.checkpoint, args.dataset, cache=args.cache, out_dir=args.out, horizons=args.horizons,
                        max_windows=args.max_windows, seed=args.seed, progress=not args.no_progress)
     print(json.dumps({k: metrics[k] for k in ("out_dir", "summary") if k in metrics}, default=str))
+    return 0
+
+
+def cmd_build_default(args: argparse.Namespace) -> int:
+    from tcwm_gym.defaults import build_default
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    over = {k: v for k, v in (("episodes", args.episodes), ("epochs", args.epochs)) if v is not None}
+    res = build_default(args.task, work_dir=args.work_dir, seed=args.seed, out=args.out,
+                        progress=not args.no_progress, **over)
+    print(json.dumps(res, default=str))
     return 0

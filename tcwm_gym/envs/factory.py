@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,7 +30,7 @@ if TYPE_CHECKING:  # torch-heavy imports stay out of module import time
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
     from tcwm_gym.world_model.api import TCWMWorldModel
 
-__all__ = ["default_checkpoint", "checkpoint_task", "resolve_world_model", "clear_model_cache",
+__all__ = ["CHECKPOINT_DIR_ENV", "default_checkpoint", "checkpoint_task", "resolve_world_model", "clear_model_cache",
            "task_from_id", "make_latent_env", "make_planning_env", "make_latent_vec_env"]
 
 log = logging.getLogger(__name__)
@@ -38,9 +39,19 @@ _CACHE: dict[tuple[str, int, int, str], "TCWMWorldModel"] = {}
 _LOCK = threading.Lock()
 
 
+CHECKPOINT_DIR_ENV = "TCWM_CHECKPOINT_DIR"
+"""Environment variable naming a folder of ``<task>.safetensors`` that replaces the shipped defaults."""
+
+
 def default_checkpoint(task: str) -> Path:
-    """Where the shipped default checkpoint of ``task`` lives (it may not exist yet)."""
-    return Path(__file__).resolve().parent.parent / "assets" / "checkpoints" / f"{task.lower()}.safetensors"
+    """Where the default checkpoint of ``task`` lives (it may not exist yet).
+
+    ``$TCWM_CHECKPOINT_DIR/<task>.safetensors`` when that variable is set, else the shipped
+    ``tcwm_gym/assets/checkpoints/<task>.safetensors``.
+    """
+    root = os.environ.get(CHECKPOINT_DIR_ENV)
+    base = Path(root).expanduser() if root else Path(__file__).resolve().parent.parent / "assets" / "checkpoints"
+    return base / f"{task.lower()}.safetensors"
 
 
 def checkpoint_task(path: str | Path) -> str:

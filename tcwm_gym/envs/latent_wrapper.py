@@ -148,7 +148,7 @@ class TCWMVectorObservationWrapper(VectorObservationWrapper):
     Args:
         env: a vector env with Dict ``{"pixels", "proprio"}`` observations and autoreset
             mode ``NEXT_STEP`` (default) or ``DISABLED``.
-        world_model: a loaded model or a checkpoint path.
+        world_model: a loaded model, a checkpoint path, or ``None`` for ``task``'s default.
         latent: ``"pooled"`` | ``"flat"`` | ``"task"``.
         history: latents stacked per sub-env; a sub-env's history is refilled whenever it
             resets (by ``reset()`` or by autoreset).
@@ -156,7 +156,7 @@ class TCWMVectorObservationWrapper(VectorObservationWrapper):
         device: torch device when the model is loaded here.
     """
 
-    def __init__(self, env: VectorEnv, world_model: TCWMWorldModel | str | Path, latent: LatentMode = "pooled",
+    def __init__(self, env: VectorEnv, world_model: TCWMWorldModel | str | Path | None, latent: LatentMode = "pooled",
                  history: int = 1, task: str | None = None, device: str = "cpu") -> None:
         super().__init__(env)
         if world_model is None and task is None:

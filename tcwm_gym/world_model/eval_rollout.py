@@ -23,6 +23,7 @@ from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache
 from tcwm_gym.world_model.api import TCWMWorldModel
 from tcwm_gym.world_model.eval_metrics import psnr, ssim
+from tcwm_gym.world_model.heads import VisualDecoder
 from tcwm_gym.world_model.visual import resize_frames
 
 __all__ = ["FrameSet", "ValidationPass", "episode_targets", "encode_episode", "can_decode_images"]
@@ -202,20 +203,17 @@ class ValidationPass:
         row.update(ssim=nan.copy(), psnr=nan.copy(), ssim_ceiling=nan.copy(), psnr_ceiling=nan.copy())
         if self.decode:
             b, c = frames.shape[:2]
-            gt = resize_frames(frames.reshape(b * c, *frames.shape[2:]), self.size)
-            gt = (gt.clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy().reshape(b, c, self.size, self.size, 3)
-            dec = wm.decode_image(torch.cat([z_hist[:, -1:], pred], dim=1))  # (B, 1 + K, S, S, 3)
-            ceil = wm.decode_image(z_true)
-            m = mask
-            row["ssim"][m] = ssim(dec[:, 1:][m], gt[:, 1:][m])
-            row["psnr"][m] = psnr(dec[:, 1:][m], gt[:, 1:][m])
-            row["ssim_ceiling"][m] = ssim(ceil[m], gt[:, 1:][m])
-            row["psnr_ceiling"][m] = psnr(ceil[m], gt[:, 1:][m])
+            gt = VisualDecoder.to_uint8(resize_frames(frames.reshape(b * c, *frames.shape[2:]), self.size)).numpy()
+            gt = gt.reshape(b, c, *gt.shape[1:])
+            m, mt = mask, torch.from_numpy(mask).to(pred.device)
+            dec, ceil = wm.decode_image(pred[mt]), wm.decode_image(z_true[mt])  # only frames within reach
+            row["ssim"][m], row["psnr"][m] = ssim(dec, gt[:, 1:][m]), psnr(dec, gt[:, 1:][m])
+            row["ssim_ceiling"][m], row["psnr_ceiling"][m] = ssim(ceil, gt[:, 1:][m]), psnr(ceil, gt[:, 1:][m])
         for n, w in enumerate(p):
-            if w["id"] in self.strip_ids:
-                r = w["reach"] + 1
-                self.strip[int(w["id"])] = (gt[n, :r] if self.decode else frames[n, :r],
-                                            dec[n, :r] if self.decode else None)
+            if w["id"] in self.strip_ids:  # context frame (decoded: its reconstruction), then each horizon
+                r = int(w["reach"])
+                shown = wm.decode_image(torch.cat([z_hist[n, -1:], pred[n, :r]])) if self.decode else None
+                self.strip[int(w["id"])] = (gt[n, : r + 1] if self.decode else frames[n, : r + 1], shown)
         for key, val in row.items():
             self.rows.setdefault(key, []).append(val)
 

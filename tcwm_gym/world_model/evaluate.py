@@ -134,7 +134,8 @@ def select_windows(lengths: np.ndarray, num_hist: int, frameskip: int, horizons:
     """
     cands = [(j, t) for j, n in enumerate(lengths) for t in range(0, int(n) - frameskip * num_hist)]
     if not cands:
-        log.warning("no validation episode is long enough for one rollout step (%d env steps)", frameskip * num_hist + 1)
+        log.warning("no validation episode is long enough for one rollout step (%d env steps)",
+                    frameskip * num_hist + 1)
         return []
     pick = np.sort(rng.choice(len(cands), size=min(max_windows, len(cands)), replace=False))
     out = []
@@ -168,8 +169,9 @@ def _check_cache(header: dict[str, Any], emb: EmbeddingCache) -> None:
     want, got = header["encoder"], emb.encoder_info
     keys = ("name", "grid", "dim", "layer")
     if [got.get(k) for k in keys] != [want.get(k) for k in keys] or emb.num_tokens != header["num_tokens"]:
-        raise ValueError(f"token cache {emb.path} holds {got.get('name')}/{got.get('layer')} tokens but the checkpoint "
-                         f"needs {want.get('name')}/{want.get('layer')}; pass --cache of that encoder or run `tcwm embed`")
+        raise ValueError(f"token cache {emb.path} holds {got.get('name')}/{got.get('layer')} tokens but the "
+                         f"checkpoint needs {want.get('name')}/{want.get('layer')}; pass that encoder's cache "
+                         "or run `tcwm embed`")
 
 
 def _train_frames(wm: TCWMWorldModel, ds: OfflineDataset, emb: EmbeddingCache, idx: np.ndarray, cap: int,
@@ -275,8 +277,8 @@ def _write_outputs(out: Path, m: dict[str, Any], val: ValidationPass, strip: lis
     files = {"rollout_csv": out / "rollout.csv", "probes_csv": out / "probes.csv"}
     _atomic_text(files["rollout_csv"], _csv_text(rows))
     prow = []
-    for proto, table in (("train_to_val", m["probes"]["train_to_val"]), ("cv5_by_episode", m["probes"]["cv5_by_episode"])):
-        for feat, groups in table.items():
+    for proto in ("train_to_val", "cv5_by_episode"):
+        for feat, groups in m["probes"][proto].items():
             for g, s in groups.items():
                 prow.append({"protocol": proto, "features": feat, "target": g, "r2": s["r2"],
                              "r2_std": s.get("r2_std", float("nan")), "rmse": s["rmse"], "dims": s["dims"]})

@@ -128,12 +128,14 @@ def training_curves(path: Path, log_csv: Path) -> Path | None:
             if pts:
                 s, v = zip(*pts)
                 ax.plot(s, v, style, ms=3, label=split)
-        if all(_num(r.get(term)) is None or _num(r.get(term)) > 0 for r in rows):
+        vals = [v for v in (_num(r.get(term)) for r in rows) if v is not None]
+        if min(vals) > 0 and max(vals) / min(vals) > 20:  # log only where the curve spans decades
             ax.set_yscale("log")
+        ax.tick_params(labelsize=7)
         ax.set_title(term, fontsize=9)
         ax.set_xlabel("step", fontsize=8)
         ax.legend(fontsize=7)
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.93, wspace=0.25, hspace=0.45)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.93, wspace=0.3, hspace=0.5)
     return _save(fig, path)
 
 

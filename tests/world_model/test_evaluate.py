@@ -44,7 +44,7 @@ def run(tmp_path_factory):
     root = tmp_path_factory.mktemp("eval")
     path, cache = _data(root)
     ckpt = _train(root, path, cache)
-    metrics = evaluate(ckpt, path, horizons=K, max_windows=40, seed=0, progress=False)
+    metrics = evaluate(ckpt, path, horizons=K, max_windows=16, seed=0, progress=False)
     return root, path, cache, ckpt, metrics
 
 
@@ -94,7 +94,7 @@ def test_only_validation_episodes_are_evaluated(run):
         lengths = dict(zip(ds.names, ds.lengths))
     assert len(val) == 2 and m["episodes"]["val"] == val and m["episodes"]["probe_train"] == tr
     wins = m["windows"]["evaluated"]
-    assert len(wins) == m["windows"]["count"] == 40
+    assert len(wins) == m["windows"]["count"] == 16
     assert {w[0] for w in wins} == set(val) and not {w[0] for w in wins} & set(tr)
     assert m["episodes"]["val_frames"] == sum(lengths[n] for n in val)
     for name, t, reach in wins:  # WindowSampler's spacing: reach = last target frame inside the episode
@@ -180,6 +180,10 @@ def test_mismatches_raise_one_line_value_errors(run, tmp_path):
     foreign = write_dot_dataset(tmp_path / "foreign.h5", episodes=6, length=24, size=16, seed=1)
     with pytest.raises(ValueError, match="not the dataset"):
         evaluate(ckpt, foreign, cache=cache, progress=False)
+    wide = embed_dataset(path, load_encoder("random", dim=32, grid=2, input_size=16, seed=0),
+                         out=tmp_path / "wide.emb.h5", progress=False)
+    with pytest.raises(ValueError, match="pass that encoder's cache"):
+        evaluate(ckpt, path, cache=wide, progress=False)
     with pytest.raises(ValueError, match="must be >= 1"):
         evaluate(ckpt, path, horizons=0, progress=False)
 

@@ -1,0 +1,143 @@
+"""Training data for latent diffusion planning: pooled latents, planner windows, IDM pairs.
+
+Every frame of the selected episodes is encoded once from the cached frozen tokens
+(``wm.encode_tokens``), pooled over patches and reduced to the planning dims. Windows sit on
+the model's frameskip grid: a planner sample is ``z_t`` and its targets
+``z_{t + fs}, ..., z_{t + fs * H_p}``; steps past the episode end repeat the last grid frame
+(Diffusion Policy's end padding: "stay where the demo ended"). An IDM sample is the pair
+``(z_t, z_{t + fs})`` with the ``fs`` env actions taken in between, concatenated.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tcwm_gym.data.dataset import OfflineDataset
+from tcwm_gym.data.embed import EmbeddingCache, embedding_path
+from tcwm_gym.world_model.windows import Normalizer, group_actions
+
+__all__ = ["LDPData", "build_ldp_data", "select_episodes", "encode_episode"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class LDPData:
+    """Flat training arrays; every ``*_idx`` indexes rows of ``latents``."""
+
+    latents: np.ndarray
+    """Normalised planning latents of all used frames, float32 ``(F, d)``."""
+    latent_norm: Normalizer
+    """Standardisation fitted on the planner episodes' latents."""
+    now_idx: np.ndarray
+    """Current frame of each planner window ``(M,)``."""
+    plan_idx: np.ndarray
+    """Target frames of each planner window ``(M, H_p)``."""
+    lo_idx: np.ndarray
+    """Last target frame of each window (earliest 'future' goal) ``(M,)``."""
+    end_idx: np.ndarray
+    """Final frame of the window's episode ('final' goal) ``(M,)``."""
+    pair_idx: np.ndarray
+    """IDM latent pairs ``(M2, 2)``."""
+    actions: np.ndarray
+    """Env actions of each pair, frameskip-concatenated, float32 ``(M2, fs * A)``."""
+    summary: dict[str, Any] = field(default_factory=dict)
+    """Counts and the success-filter decision, for the metrics."""
+
+
+def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
+    """Positions of the successful episodes, and whether a success filter was applied.
+
+    Datasets whose task records no success (``success is None`` everywhere) use every episode.
+
+    Raises:
+        ValueError: success is recorded but no episode succeeded.
+    """
+    succ = [ds.episode_attrs(i)["success"] for i in range(len(ds))]
+    if all(s is None for s in succ):
+        log.warning("%s records no episode success; training LDP on all %d episodes", ds.path, len(ds))
+        return np.arange(len(ds)), False
+    idx = np.array([i for i, s in enumerate(succ) if s], dtype=np.int64)
+    if idx.size == 0:
+        raise ValueError(f"{ds.path} has no successful episode to learn a planner from; collect demonstrations "
+                         "(e.g. the scripted policy) first")
+    return idx, True
+
+
+def encode_episode(wm: Any, tokens: np.ndarray, proprio: np.ndarray, dims: np.ndarray,
+                   chunk: int = 256) -> np.ndarray:
+    """Pooled planning latents ``(T, d)`` of one episode's cached tokens ``(T, N, D)``."""
+    out = []
+    for s in range(0, len(tokens), chunk):
+        z = wm.encode_tokens(torch.from_numpy(tokens[s : s + chunk]), proprio[s : s + chunk])
+        out.append(z.mean(dim=-2)[:, torch.as_tensor(dims)].cpu().numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
+def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingCache, bool]:
+    ds = dataset if isinstance(dataset, OfflineDataset) else OfflineDataset(dataset)
+    if isinstance(cache, EmbeddingCache):
+        return ds, cache, False
+    path = Path(cache) if cache is not None else embedding_path(ds.path, wm.header["encoder"]["name"])
+    ec = EmbeddingCache(path, ds)
+    if (ec.num_tokens, ec.dim) != (wm.num_tokens, int(wm.header["token_dim"])):
+        ec.close()
+        raise ValueError(f"cache {path} holds {ec.num_tokens}x{ec.dim} tokens but the world model was trained on "
+                         f"{wm.num_tokens}x{wm.header['token_dim']}; pass the cache of the model's encoder")
+    return ds, ec, True
+
+
+def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon: int,
+                   idm_all_episodes: bool = False) -> LDPData:
+    """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``."""
+    ds, ec, owned = _open(dataset, cache, wm)
+    try:
+        plan_eps, filtered = select_episodes(ds)
+        idm_eps = np.arange(len(ds)) if idm_all_episodes else plan_eps
+        used = np.union1d(plan_eps, idm_eps)
+        fs = int(wm.frameskip)
+        lat, acts, start = {}, {}, {}
+        offset = 0
+        for i in used:
+            ep = ds.episode(int(i), keys=("proprio", "actions"))
+            lat[i] = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"], dims)
+            acts[i], start[i] = ep["actions"].astype(np.float32), offset
+            offset += len(lat[i])
+    finally:
+        if owned:
+            ec.close()
+        if not isinstance(dataset, OfflineDataset):
+            ds.close()
+    now, plan, lo, end, pairs, pair_acts = [], [], [], [], [], []
+    steps = fs * np.arange(1, horizon + 1)
+    for i in plan_eps:
+        n = len(lat[i])
+        for t in range(0, n - fs):  # at least one full model step ahead
+            grid = t + steps
+            grid = np.where(grid <= n - 1, grid, t + fs * ((n - 1 - t) // fs))  # pad with the last grid frame
+            now.append(start[i] + t)
+            plan.append(start[i] + grid)
+            lo.append(start[i] + grid[-1])
+            end.append(start[i] + n - 1)
+    for i in idm_eps:
+        n = len(lat[i])
+        for t in range(0, n - fs):
+            pairs.append((start[i] + t, start[i] + t + fs))
+            pair_acts.append(group_actions(acts[i], t, fs, 1)[0])
+    if not now:
+        raise ValueError(f"no episode of {ds.path} is longer than frameskip={fs} steps; collect longer episodes")
+    raw = np.concatenate([lat[i] for i in used])
+    norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps]))
+    summary = {"episodes": int(len(plan_eps)), "episodes_total": int(len(ds)), "idm_episodes": int(len(idm_eps)),
+               "success_filter": filtered, "planner_windows": len(now), "idm_pairs": len(pairs)}
+    return LDPData(latents=np.asarray(norm(raw), np.float32), latent_norm=norm,
+                   now_idx=np.asarray(now, np.int64), plan_idx=np.asarray(plan, np.int64).reshape(-1, horizon),
+                   lo_idx=np.asarray(lo, np.int64), end_idx=np.asarray(end, np.int64),
+                   pair_idx=np.asarray(pairs, np.int64).reshape(-1, 2),
+                   actions=np.asarray(pair_acts, np.float32).reshape(len(pairs), -1), summary=summary)

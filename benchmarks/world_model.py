@@ -1,0 +1,162 @@
+"""World-model quality: TC-WM vs DINO-WM vs RP vs the loss ablations, same data and budget.
+
+Usage::
+
+    python -m benchmarks.world_model [--tasks wall reacher lift] [--seeds 0 1] [--steps 600]
+
+For every (task, variant, seed) it trains one model on the same dataset and token cache
+with the same optimiser-step budget, evaluates it on the held-out episodes
+(``tcwm_gym.world_model.evaluate``) and writes one row. Finished runs are skipped when the
+script is re-run, so an interrupted benchmark resumes. Outputs:
+``benchmarks/results/world_model.{csv,md}`` (per run), ``world_model_summary.{csv,md}``
+(mean ± std over seeds) and ``world_model.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import RESULTS, stamp, write_results
+
+VARIANTS: dict[str, dict] = {
+    "tcwm": {},
+    "dinowm": {"method": "dinowm"},
+    "rp": {"projector": "random"},
+    "no_rec": {"use_rec": False},
+    "no_align": {"use_align": False},
+    "no_sdyn": {"use_sdyn": False},
+    "muzero": {"method": "muzero"},
+}
+# Episode lengths long enough for 10-step open-loop rollouts at frameskip 5 after 3 history frames.
+DATA = {"wall": dict(episodes=80, max_steps=100), "pointmaze": dict(episodes=60, max_steps=100),
+        "reacher": dict(episodes=16, max_steps=250), "cheetah": dict(episodes=16, max_steps=250),
+        "lift": dict(episodes=24, max_steps=None), "can": dict(episodes=20, max_steps=None)}
+
+
+def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
+    """Collect and embed the benchmark dataset of ``task`` once."""
+    from tcwm_gym.data.collect import CollectConfig, collect
+    from tcwm_gym.data.embed import embed_dataset, embedding_path
+    from tcwm_gym.encoders import load_encoder
+
+    data = data_dir / f"{task}.h5"
+    if not data.exists():
+        collect(CollectConfig(task=task, out=str(data), seed=seed, **DATA[task]), progress=True)
+    cache = embedding_path(data, "efficientnet-lite0")
+    if not cache.exists():
+        embed_dataset(data, load_encoder("efficientnet-lite0"), progress=True)
+    return data, cache
+
+
+def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict:
+    """Train + evaluate one model; reuses a finished run's metrics."""
+    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    out = run_dir / task / f"{variant}-s{seed}"
+    done = out / "bench.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    t0 = time.time()
+    cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, epochs=args.epochs,
+                      steps_per_epoch=max(1, args.steps // args.epochs), threads=1, vis_steps=args.vis_steps,
+                      resume=(out / "train_state.pt").exists())
+    summary = train(cfg, dict(VARIANTS[variant]), progress=False)
+    train_s = time.time() - t0
+    m = evaluate(out / "best.safetensors", data, cache=cache, out_dir=out / "eval", horizons=10, progress=False,
+                 seed=seed)
+    r = m["rollout"]
+
+    def at(h: int, arr: list) -> float:
+        return float(arr[h - 1]) if len(arr) >= h and arr[h - 1] is not None else float("nan")
+
+    row = {"task": task, "variant": variant, "seed": seed,
+           "nmse_h1": at(1, r["latent_nmse"]), "nmse_h5": at(5, r["latent_nmse"]), "nmse_h10": at(10, r["latent_nmse"]),
+           "state_r2_h1": at(1, r["state_r2"]["proprio"]), "state_r2_h5": at(5, r["state_r2"]["proprio"]),
+           "state_r2_h10": at(10, r["state_r2"]["proprio"])}
+    for g, v in m["probes"]["train_to_val"]["z"].items():
+        row[f"probe_r2_{g}"] = float(v["r2"])
+    row.update(effective_rank=float(m["latent"]["effective_rank"]), train_s=train_s,
+               params=int(summary["params"]), steps=int(summary["step"]),
+               **stamp(seed, steps=args.steps, epochs=args.epochs, batch=64, profile="cpu", threads=1))
+    done.write_text(json.dumps(row))
+    return row
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Mean ± std over seeds per (task, variant)."""
+    keys = [k for k in rows[0] if k.startswith(("nmse", "state_r2", "probe_r2", "effective_rank", "train_s"))]
+    out = []
+    for task in dict.fromkeys(r["task"] for r in rows):
+        for variant in dict.fromkeys(r["variant"] for r in rows):
+            sel = [r for r in rows if r["task"] == task and r["variant"] == variant]
+            if not sel:
+                continue
+            row = {"task": task, "variant": variant, "seeds": len(sel), "params": sel[0]["params"]}
+            for k in keys:
+                vals = np.array([r.get(k, np.nan) for r in sel], dtype=float)
+                row[k] = f"{np.nanmean(vals):.3f} ± {np.nanstd(vals):.3f}" if np.isfinite(vals).any() else "nan"
+            out.append(row)
+    return out
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    variants = list(dict.fromkeys(r["variant"] for r in rows))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for j, v in enumerate(variants):
+            vals = [r["nmse_h5"] for r in rows if r["task"] == task and r["variant"] == v]
+            if vals:
+                ax.bar(j, np.nanmean(vals), yerr=np.nanstd(vals), color=f"C{j}", capsize=3)
+        ax.set_xticks(range(len(variants)), variants, rotation=45, ha="right")
+        ax.set_title(f"{task}: latent NMSE @ h=5 (held-out)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=["wall", "reacher", "lift"], help="one task per family")
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), help="methods / ablations")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds")
+    p.add_argument("--steps", type=int, default=600, help="optimiser steps per run (same for every variant)")
+    p.add_argument("--epochs", type=int, default=6, help="epochs the steps are spread over")
+    p.add_argument("--vis-steps", type=int, default=150, help="visual decoder steps (for SSIM)")
+    p.add_argument("--work-dir", default="runs/bench-wm", help="datasets and runs (not committed)")
+    args = p.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    work = Path(args.work_dir)
+    rows = []
+    for task in args.tasks:
+        data, cache = prepare(task, work / "data")
+        for seed in args.seeds:
+            for v in args.variants:
+                rows.append(run_one(task, v, seed, data, cache, work / "runs", args))
+                logging.info("%s", {k: rows[-1][k] for k in ("task", "variant", "seed", "nmse_h1", "nmse_h5")})
+    write_results("world_model", rows, "World-model quality (held-out episodes)",
+                  notes="Same dataset, token cache (efficientnet-lite0 stride32, 128 px) and step budget per row. "
+                        "nmse = latent MSE / target-latent variance of open-loop rollouts at horizon h (model steps); "
+                        "state_r2 = R² of a ridge probe fitted on encoded training latents, applied to predicted "
+                        "validation latents; probe_r2 = train->val ridge probe from the encoded pooled latent.")
+    summ = summarise(rows)
+    write_results("world_model_summary", summ, "World-model quality, mean ± std over seeds")
+    plot(rows, RESULTS / "world_model.png")
+
+
+if __name__ == "__main__":
+    main()

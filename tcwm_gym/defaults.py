@@ -1,0 +1,107 @@
+"""The shipped default checkpoints: one small TC-WM per task, reproducible with one command.
+
+``tcwm build-default TASK`` collects the task's default dataset, caches its tokens, trains the
+``cpu`` profile for a fixed budget, evaluates it on the held-out episodes and copies the best
+checkpoint to ``tcwm_gym/assets/checkpoints/<task>.safetensors`` with the recipe and the
+held-out metrics in its header. ``gym.make("TCWM-<Task>-v0")`` uses that file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["DefaultRecipe", "RECIPES", "assets_dir", "default_checkpoint_path", "build_default"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DefaultRecipe:
+    """How the default checkpoint of one task is built."""
+
+    episodes: int
+    """Accepted episodes collected."""
+    max_steps: int | None = None
+    """Episode length (None: the task's own)."""
+    epochs: int = 12
+    """Training epochs."""
+    steps_per_epoch: int = 100
+    """Optimiser steps per epoch."""
+    frameskip: int = 5
+    """Env steps per model step."""
+    workers: int = 1
+    """Collection workers."""
+
+
+# Budgets sized for a 2-core CPU: each build takes minutes, not hours.
+RECIPES: dict[str, DefaultRecipe] = {
+    "pointmaze": DefaultRecipe(episodes=60, max_steps=100),
+    "wall": DefaultRecipe(episodes=120, max_steps=50),
+    "pusht": DefaultRecipe(episodes=40, max_steps=150),
+    "reacher": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
+    "cheetah": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
+    "hopper": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
+    "lift": DefaultRecipe(episodes=24),
+    "can": DefaultRecipe(episodes=20),
+    "square": DefaultRecipe(episodes=20),
+}
+
+
+def assets_dir() -> Path:
+    """Folder of the shipped checkpoints (``TCWM_CHECKPOINT_DIR`` overrides it)."""
+    env = os.environ.get("TCWM_CHECKPOINT_DIR")
+    return Path(env) if env else Path(__file__).resolve().parent / "assets" / "checkpoints"
+
+
+def default_checkpoint_path(task: str) -> Path:
+    """Where the shipped checkpoint of ``task`` lives."""
+    return assets_dir() / f"{task}.safetensors"
+
+
+def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, out: str | Path | None = None,
+                  progress: bool = True, **recipe_overrides: Any) -> dict[str, Any]:
+    """Build (or rebuild) the default checkpoint of ``task``; returns the held-out summary.
+
+    Each stage is skipped when its output already exists, so an interrupted build resumes.
+    """
+    from tcwm_gym.data.collect import CollectConfig, collect
+    from tcwm_gym.data.embed import embed_dataset, embedding_path
+    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
+    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    if task not in RECIPES:
+        raise ValueError(f"unknown task {task!r}; choose one of: {', '.join(RECIPES)}")
+    recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
+    work = Path(work_dir) / task
+    work.mkdir(parents=True, exist_ok=True)
+    data = work / f"{task}.h5"
+    if not data.exists():
+        collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
+                              seed=seed, workers=recipe.workers), progress=progress)
+    encoder = load_encoder("efficientnet-lite0")
+    cache = embedding_path(data, encoder.info.name)
+    if not cache.exists():
+        embed_dataset(data, encoder, progress=progress)
+    run = work / "run"
+    if not (run / "best.safetensors").exists() or not (run / "best.json").exists():
+        cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, epochs=recipe.epochs,
+                          steps_per_epoch=recipe.steps_per_epoch, resume=(run / "train_state.pt").exists())
+        train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
+    metrics = evaluate(run / "best.safetensors", data, out_dir=run / "eval", progress=progress)
+    weights, head = read_checkpoint(run / "best.safetensors")
+    head.pop("format", None)
+    head["recipe"] = {"command": f"tcwm build-default {task} --seed {seed}", **dataclasses.asdict(recipe),
+                      "seed": seed, "encoder": encoder.info.name, "profile": "cpu"}
+    head["metrics"] = {**head.get("metrics", {}), "heldout": metrics["summary"]}
+    dest = Path(out) if out else default_checkpoint_path(task)
+    save_checkpoint(dest, weights, head)
+    size_mb = dest.stat().st_size / 2**20
+    log.info("default checkpoint for %s: %s (%.2f MB)", task, dest, size_mb)
+    return {"task": task, "checkpoint": str(dest), "size_mb": size_mb, "heldout": metrics["summary"]}

@@ -1,0 +1,145 @@
+"""LDP end to end on a tiny world model: training data, train_ldp, save / load, acting."""
+
+from __future__ import annotations
+
+import json
+import types
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_episode, write_dot_dataset
+
+from agents.diffusion import InverseDynamics, LatentPlanner
+from agents.ldp import LDPAgent, LDPConfig, _latent_dims, train_ldp
+from agents.ldp_data import build_ldp_data
+from tcwm_gym.data import DatasetWriter
+from tcwm_gym.data.dataset import OfflineDataset
+from tcwm_gym.data.embed import EmbeddingCache, embed_dataset
+from tcwm_gym.encoders import load_encoder
+from tcwm_gym.errors import CheckpointError
+from tcwm_gym.world_model import load_world_model
+from tcwm_gym.world_model.train import TrainConfig, train
+from tcwm_gym.world_model.windows import Normalizer, group_actions
+
+SMALL = dict(num_hist=2, frameskip=2, d_z=16, d_s=4, pred_depth=1, pred_heads=2, pred_mlp_dim=32,
+             proprio_emb_dim=4, action_emb_dim=4)
+TINY = LDPConfig(horizon=4, execute=2, diffusion_steps=10, planner_hidden=32, planner_depth=1, idm_hidden=32,
+                 idm_depth=1, steps=60, batch_size=32, lr=2e-3)
+
+
+def _enc():
+    return load_encoder("random", dim=24, grid=2, input_size=16, seed=0)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ldp")
+    path = write_dot_dataset(root / "dots.h5", episodes=5, length=24, size=16)
+    cache = embed_dataset(path, _enc(), progress=False)
+    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / "run"), epochs=1, steps_per_epoch=4,
+                      batch_size=8, val_batches=1, vis_steps=0)
+    train(cfg, SMALL, progress=False)
+    wm = load_world_model(root / "run" / "best.safetensors")
+    metrics = train_ldp(wm, path, cache, TINY, root / "ldp", progress=False)
+    return root, path, cache, wm, metrics
+
+
+def _z(wm, seed):
+    frames = np.random.default_rng(seed).integers(0, 255, (1, 16, 16, 3), dtype=np.uint8)
+    return wm.encode(frames, np.zeros((1, 4), np.float32))[0]
+
+
+def test_training_data_sits_on_the_frameskip_grid(setup):
+    _, path, cache, wm, _ = setup
+    data = build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=4)
+    fs = wm.frameskip
+    assert data.summary["success_filter"] is False and data.summary["episodes"] == 5  # dots record no success
+    assert data.summary["planner_windows"] == 5 * (24 - fs) and data.summary["idm_pairs"] == 5 * (24 - fs)
+    steps = np.diff(np.c_[data.now_idx, data.plan_idx], axis=1)
+    assert set(np.unique(steps)) <= {0, fs} and (steps[:, 0] == fs).all()  # padding repeats the last grid frame
+    assert (data.plan_idx <= data.end_idx[:, None]).all() and (data.lo_idx == data.plan_idx[:, -1]).all()
+    np.testing.assert_allclose(data.latents.mean(0), 0, atol=1e-4)  # standardised on the planner frames
+    with OfflineDataset(path) as ds, EmbeddingCache(cache) as ec:
+        ep = ds.episode(0, keys=("proprio", "actions"))
+        z = wm.encode_tokens(torch.from_numpy(ec.tokens(ds.names[0])), ep["proprio"]).mean(1).numpy()
+        acts0 = ep["actions"]
+    np.testing.assert_allclose(data.latents[:24], data.latent_norm(z), atol=1e-5)
+    np.testing.assert_array_equal(data.pair_idx[3], [3, 3 + fs])
+    np.testing.assert_array_equal(data.actions[3], group_actions(acts0, 3, fs, 1)[0])
+
+
+def test_only_successful_episodes_train_the_planner(setup, tmp_path):
+    _, _, _, wm, _ = setup
+    w = DatasetWriter(tmp_path / "mixed.h5", {"task": "wall", "policy": "random", "seed": 0, "image_size": 16,
+                                              "max_steps": 12, "policy_kwargs": {}, "version": "test"})
+    for i in range(4):
+        w.add(make_episode(i, length=12, size=16))  # success = i % 2
+    path = w.finalize()
+    cache = embed_dataset(path, _enc(), progress=False)
+    data = build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=3)
+    assert data.summary["success_filter"] is True and data.summary["episodes"] == 2
+    assert data.summary["planner_windows"] == 2 * (12 - wm.frameskip) == data.summary["idm_pairs"]
+    every = build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=3, idm_all_episodes=True)
+    assert every.summary["idm_pairs"] == 4 * (12 - wm.frameskip) and every.summary["planner_windows"] == 2 * 10
+
+
+def test_train_ldp_writes_files_and_lowers_both_losses(setup):
+    root, _, _, _, m = setup
+    out = root / "ldp"
+    assert {p.name for p in out.iterdir()} == {"ldp.pt", "ldp.json", "metrics.json"}  # no .tmp left behind
+    assert m["planner_loss"] < m["planner_loss_first"] and m["idm_loss"] < m["idm_loss_first"]
+    assert m["steps"] == TINY.steps and m["latent_dim"] == 16 and m["success_filter"] is False
+    meta = json.loads((out / "ldp.json").read_text())
+    assert meta["action_width"] == 4 and meta["config"]["horizon"] == TINY.horizon
+    assert json.loads((out / "metrics.json").read_text())["idm_pairs"] == m["idm_pairs"]
+
+
+def test_loaded_agent_acts_in_the_action_box(setup):
+    root, _, _, wm, _ = setup
+    agent = LDPAgent.load(root / "ldp", wm, seed=0)
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    chunk = agent.act(z0, zg)
+    assert chunk.shape == (TINY.execute, wm.frameskip * wm.action_dim) and chunk.dtype == np.float32
+    assert np.isfinite(chunk).all() and np.abs(chunk).max() <= 1.0
+    assert agent.env_actions(z0[None], zg).shape == (TINY.execute * wm.frameskip, wm.action_dim)
+    assert agent.plan_latents(z0, zg).shape == (TINY.horizon, 16) and len(agent.plan_times) == 2
+    with pytest.raises(ValueError, match="z_goal"):
+        agent.act(z0)
+
+
+def test_save_load_round_trip_gives_identical_actions(setup, tmp_path):
+    _, _, _, wm, _ = setup
+    torch.manual_seed(4)
+    cfg = LDPConfig(horizon=3, execute=2, diffusion_steps=8, planner_hidden=16, planner_depth=1, idm_hidden=16,
+                    idm_depth=1, goal_conditioned=False)
+    d = wm.latent_dim
+    norm = Normalizer(np.linspace(-1, 1, d).astype(np.float32), np.full(d, 2.0, np.float32))
+    agent = LDPAgent(wm, LatentPlanner(d, 3, False, 16, 1), InverseDynamics(d, 4, 16, 1), cfg, norm,
+                     np.arange(d), seed=5)
+    z0 = _z(wm, 2)
+    first = agent.act(z0)
+    agent.save(tmp_path / "agent")
+    loaded = LDPAgent.load(tmp_path / "agent", wm, seed=5)
+    np.testing.assert_array_equal(loaded.act(z0), first)
+    np.testing.assert_array_equal(loaded.latent_norm.std, norm.std)
+    loaded.reset(6)
+    assert not np.array_equal(loaded.act(z0), first)  # another seed, other noise
+
+
+def test_load_and_config_errors(setup, tmp_path):
+    root, _, _, wm, _ = setup
+    with pytest.raises(CheckpointError, match="holds no"):
+        LDPAgent.load(tmp_path, wm)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "ldp.pt").write_bytes((root / "ldp" / "ldp.pt").read_bytes())
+    meta = json.loads((root / "ldp" / "ldp.json").read_text())
+    (bad / "ldp.json").write_text(json.dumps({**meta, "action_width": 6}))
+    with pytest.raises(CheckpointError, match="retrain"):
+        LDPAgent.load(bad, wm)
+    with pytest.raises(ValueError, match="execute"):
+        LDPConfig(horizon=2, execute=3)
+    np.testing.assert_array_equal(_latent_dims(wm, "task"), wm.task_dims)
+    with pytest.raises(ValueError, match="latent='pooled'"):
+        _latent_dims(types.SimpleNamespace(latent_dim=8, task_dims=np.array([], np.int64)), "task")
