@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DefaultRecipe", "RECIPES", "assets_dir", "default_checkpoint_path", "build_default"]
+__all__ = ["DefaultRecipe", "RECIPES", "build_default"]
 
 log = logging.getLogger(__name__)
 
@@ -52,17 +51,6 @@ RECIPES: dict[str, DefaultRecipe] = {
 }
 
 
-def assets_dir() -> Path:
-    """Folder of the shipped checkpoints (``TCWM_CHECKPOINT_DIR`` overrides it)."""
-    env = os.environ.get("TCWM_CHECKPOINT_DIR")
-    return Path(env) if env else Path(__file__).resolve().parent / "assets" / "checkpoints"
-
-
-def default_checkpoint_path(task: str) -> Path:
-    """Where the shipped checkpoint of ``task`` lives."""
-    return assets_dir() / f"{task}.safetensors"
-
-
 def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, out: str | Path | None = None,
                   progress: bool = True, **recipe_overrides: Any) -> dict[str, Any]:
     """Build (or rebuild) the default checkpoint of ``task``; returns the held-out summary.
@@ -72,6 +60,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     from tcwm_gym.data.collect import CollectConfig, collect
     from tcwm_gym.data.embed import embed_dataset, embedding_path
     from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.envs.factory import default_checkpoint
     from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
     from tcwm_gym.world_model.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
@@ -100,7 +89,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     head["recipe"] = {"command": f"tcwm build-default {task} --seed {seed}", **dataclasses.asdict(recipe),
                       "seed": seed, "encoder": encoder.info.name, "profile": "cpu"}
     head["metrics"] = {**head.get("metrics", {}), "heldout": metrics["summary"]}
-    dest = Path(out) if out else default_checkpoint_path(task)
+    dest = Path(out) if out else default_checkpoint(task)
     save_checkpoint(dest, weights, head)
     size_mb = dest.stat().st_size / 2**20
     log.info("default checkpoint for %s: %s (%.2f MB)", task, dest, size_mb)

@@ -81,3 +81,38 @@ def dot_dataset(tmp_path):
     enc = load_encoder("random", dim=24, grid=2, input_size=16, seed=0)
     cache = embed_dataset(path, enc, progress=False)
     return path, cache
+
+
+TINY_MODEL = dict(num_hist=2, frameskip=2, d_z=16, d_s=4, pred_depth=1, pred_heads=2, pred_mlp_dim=32,
+                  proprio_emb_dim=4, action_emb_dim=4)
+"""Model options of the tiny test checkpoint."""
+
+
+def build_wall_checkpoint(root, vis_steps: int = 0):
+    """Train a 16-px random-encoder (dim 24, 2x2 grid) TC-WM on the dot dataset (task "wall").
+
+    Returns:
+        (checkpoint path, dataset path).
+    """
+    from pathlib import Path
+
+    import torch
+
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    torch.set_num_threads(1)
+    root = Path(root)
+    ds = write_dot_dataset(root / "dots.h5", episodes=5, length=24, size=16)
+    cache = embed_dataset(ds, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    cfg = TrainConfig(dataset=str(ds), cache=str(cache), out=str(root / "run"), epochs=1, steps_per_epoch=4,
+                      batch_size=8, val_batches=1, vis_steps=vis_steps)
+    train(cfg, TINY_MODEL, progress=False)
+    return root / "run" / "best.safetensors", Path(ds)
+
+
+@pytest.fixture(scope="session")
+def wall_checkpoint(tmp_path_factory):
+    """One tiny trained wall checkpoint (with a visual decoder) shared by the whole session."""
+    return build_wall_checkpoint(tmp_path_factory.mktemp("wall_ckpt"), vis_steps=10)
