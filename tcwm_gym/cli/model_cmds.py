@@ -38,6 +38,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_eval)
 
+    from agents.plan_eval import PlanEvalConfig
+
+    p = sub.add_parser("plan", help="goal-reaching evaluation with CEM-MPC or latent diffusion planning")
+    p.add_argument("checkpoint", help="checkpoint .safetensors")
+    add_config_args(p, PlanEvalConfig, skip=("checkpoint",))
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=cmd_plan)
+
     from tcwm_gym.defaults import RECIPES
 
     p = sub.add_parser("build-default", help="rebuild a task's shipped default checkpoint (collect, embed, train, eval)")
@@ -81,4 +89,14 @@ def cmd_build_default(args: argparse.Namespace) -> int:
     res = build_default(args.task, work_dir=args.work_dir, seed=args.seed, out=args.out,
                         progress=not args.no_progress, **over)
     print(json.dumps(res, default=str))
+    return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from agents.plan_eval import PlanEvalConfig, run_plan_eval
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    cfg = config_from_args(PlanEvalConfig, args, checkpoint=args.checkpoint)
+    summary = run_plan_eval(cfg, progress=not args.no_progress)
+    print(json.dumps({k: v for k, v in summary.items() if k != "config"}))
     return 0

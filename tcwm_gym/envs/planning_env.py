@@ -139,6 +139,12 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         """The simulator goal state of this episode (``None`` for a goal image)."""
         return None if self._goal_state is None else self._goal_state.copy()
 
+    @property
+    def goal_frame(self) -> np.ndarray | None:
+        """The goal frame of this episode (``None`` before the first reset)."""
+        frame = getattr(self, "_goal_frame", None)
+        return None if frame is None else frame.copy()
+
     def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
         """Reward of (batches of) goal pairs ``(..., d)`` -> float32 ``(...)``; ``info`` is unused."""
         dist = self._distance(achieved_goal, desired_goal)
@@ -320,6 +326,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
                      else self.task.sample_goal(self.np_random))
             frame, proprio = self._render_state(state)
         self._goal_state = state
+        self._goal_frame = np.array(frame, dtype=np.uint8, copy=True)
         self._goal_z = self._encode(frame, proprio)
         if hasattr(self.task, "set_goal"):
             self.task.set_goal(state)

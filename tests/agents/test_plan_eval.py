@@ -1,0 +1,40 @@
+"""tcwm plan: the goal-reaching protocol runs end to end and writes its outputs."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+
+from agents.plan_eval import PlanEvalConfig, run_plan_eval
+from tcwm_gym.cli import main
+
+
+def test_cem_protocol_writes_episodes_summary_and_strip(tmp_path, wall_checkpoint):
+    ckpt, _ = wall_checkpoint
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), episodes=2, seed=99, max_steps=12, horizon=2, samples=16, topk=4,
+                         iterations=2, execute=1, max_replans=4, out=str(tmp_path / "plan"), strip_episodes=1)
+    s = run_plan_eval(cfg, progress=False)
+    assert s["episodes"] == 2 and 0.0 <= s["success_rate"] <= 1.0 and s["time_per_plan_s"] > 0
+    rows = list(csv.DictReader((tmp_path / "plan" / "episodes.csv").open()))
+    assert [int(r["seed"]) for r in rows] == [99, 100]
+    # An episode ends on success, the step limit or the replanning budget, whichever is first.
+    for r in rows:
+        assert int(r["plans"]) <= 4 and int(r["env_steps"]) <= 12
+        assert r["success"] == "True" or int(r["plans"]) == 4 or int(r["env_steps"]) == 12
+    assert json.loads((tmp_path / "plan" / "summary.json").read_text())["planner"] == "cem"
+    assert (tmp_path / "plan" / "episodes.png").stat().st_size > 1000
+    # Deterministic under the seed.
+    again = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "out": str(tmp_path / "again")}), progress=False)
+    assert np.isclose(again["final_latent_distance"], s["final_latent_distance"])
+
+
+def test_cli_plan_and_ldp_needs_a_planner(tmp_path, wall_checkpoint, capsys):
+    ckpt, _ = wall_checkpoint
+    assert main(["plan", str(ckpt), "--episodes", "1", "--max-steps", "4", "--horizon", "2", "--samples", "8",
+                 "--topk", "2", "--iterations", "1", "--execute", "1", "--out", str(tmp_path / "p"),
+                 "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
+    assert main(["plan", str(ckpt), "--planner", "ldp", "--episodes", "1", "--out", str(tmp_path / "q")]) == 2
+    assert "--ldp" in capsys.readouterr().err
