@@ -13,19 +13,13 @@ __all__ = ["main", "build_parser"]
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the ``tcwm`` argument parser with every subcommand registered."""
-    from tcwm_gym.cli import data_cmds
+    from tcwm_gym.cli import data_cmds, demo_cmd, model_cmds
 
     parser = argparse.ArgumentParser(prog="tcwm", description="Task-centric world models on frozen visual embeddings.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (data_cmds,):
+    for module in (data_cmds, model_cmds, demo_cmd):
         module.register(sub)
-    try:  # later stages add commands when their modules exist
-        from tcwm_gym.cli import model_cmds
-
-        model_cmds.register(sub)
-    except ImportError:
-        pass
     return parser
 
 

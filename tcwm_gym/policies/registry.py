@@ -22,6 +22,11 @@ _POLICIES: dict[tuple[str, str], str] = {
 }
 
 
+# Random datasets hold each action for a few steps (as DINO-WM's random trajectories travel),
+# so navigation data reaches doors and corridors instead of jittering in place.
+_RANDOM_REPEAT: dict[str, int] = {"pointmaze": 4, "wall": 4}
+
+
 def policy_names(task: str) -> list[str]:
     """Return the policy names available for ``task``."""
     return ["random"] + [p for (t, p) in _POLICIES if t == task]
@@ -34,6 +39,7 @@ def make_policy(task: str, name: str, **kwargs: Any) -> Policy:
         ValueError: if the policy is not available for the task.
     """
     if name == "random":
+        kwargs.setdefault("repeat", _RANDOM_REPEAT.get(task, 1))
         return RandomPolicy(**kwargs)
     key = (task, name)
     if key not in _POLICIES:

@@ -290,11 +290,18 @@ class SquareScriptedPolicy(RobosuiteScriptedPolicy):
             if self._t >= 12:
                 self._goto("lift")
             return self._move(task, handle, self._mat, CLOSE)
+        if self.phase == "release":
+            if self._t >= 12:
+                self._goto("retreat")
+            return self._move(task, self._hold, self._mat, OPEN)
+        if self.phase == "retreat":
+            return self._move(task, self._hold + [0, 0, 0.15], self._mat, OPEN)
         nut, peg = task.object_pos(), task.target_pos()
         nut_yaw = self._nut_yaw(task)
         if self._final_yaw is None:
             self._final_yaw = min(self.final_yaws, key=lambda y: abs(wrap_angle(y - nut_yaw)))
-        # Turn the hand by the nut's remaining heading error (it rotates with the hand).
+        # While holding, turn the hand by the nut's remaining heading error (the nut turns
+        # with it); the heading is frozen once released, or the hand would keep spinning.
         turn = wrap_angle(self._final_yaw - nut_yaw)
         self._mat = down_rotation(_yaw_of(task.eef_mat()) + turn)
         if self.phase == "lift":
@@ -309,14 +316,10 @@ class SquareScriptedPolicy(RobosuiteScriptedPolicy):
             if np.linalg.norm(shift[:2]) < 0.003 and abs(turn) < 0.03 or self._t > 150:
                 self._goto("lower")
             return self._move(task, target, self._mat, CLOSE)
-        if self.phase == "lower":
-            target = eef + shift + [0, 0, max(-0.02, 0.86 - nut[2])]
-            if nut[2] < 0.87 or self._t > 80:
-                self._hold = eef.copy()
-                self._goto("release")
-            return self._move(task, target, self._mat, CLOSE, pos_gain=1.0)
-        if self.phase == "release":
-            if self._t >= 12:
-                self._goto("retreat")
-            return self._move(task, self._hold, self._mat, OPEN)
-        return self._move(task, self._hold + [0, 0, 0.15], self._mat, OPEN)
+        # lower
+        target = eef + shift + [0, 0, max(-0.02, 0.86 - nut[2])]
+        if nut[2] < 0.87 or self._t > 80:
+            self._hold = eef.copy()
+            self._mat = down_rotation(_yaw_of(task.eef_mat()))
+            self._goto("release")
+        return self._move(task, target, self._mat, CLOSE, pos_gain=1.0)

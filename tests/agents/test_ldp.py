@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import types
 
@@ -143,3 +144,11 @@ def test_load_and_config_errors(setup, tmp_path):
     np.testing.assert_array_equal(_latent_dims(wm, "task"), wm.task_dims)
     with pytest.raises(ValueError, match="latent='pooled'"):
         _latent_dims(types.SimpleNamespace(latent_dim=8, task_dims=np.array([], np.int64)), "task")
+
+
+def test_future_goals_and_task_latents_train_without_saving(setup):
+    _, path, cache, wm, _ = setup
+    cfg = dataclasses.replace(TINY, goal="future", latent="task", steps=5)
+    m = train_ldp(wm, path, cache, cfg, out=None, progress=False)
+    assert m["latent_dim"] == len(wm.task_dims) > 0 and "out" not in m
+    assert np.isfinite([m["planner_loss"], m["idm_loss"]]).all()

@@ -160,7 +160,7 @@ def test_success_false_after_reset_true_on_constructed_state(task):
 
 def test_sample_goal_is_a_success_state_and_restores(task):
     if task.spec.name != "lift":
-        pytest.skip("Can/Square goals need ~130 scripted steps; covered by the slow policy tests")
+        pytest.skip("Can/Square goal sampling runs ~130 scripted steps; kept out of the fast file")
     task.reset(seed=2)
     start = task.get_state()
     goal = task.sample_goal(np.random.default_rng(0))
