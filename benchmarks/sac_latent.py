@@ -1,0 +1,107 @@
+"""SAC on TC-WM latents vs raw frozen embeddings vs pixels (CnnPolicy) vs true state.
+
+Usage::
+
+    python -m benchmarks.sac_latent [--tasks reacher cheetah] [--seeds 0 1] [--steps 5000]
+
+Every row is one SAC run with the same simulator, reward, number of environment steps,
+seed and SAC hyper-parameters; only the observation differs. Finished runs are reused when
+re-run. Outputs ``benchmarks/results/sac_latent.{csv,md}`` (final deterministic return per
+run), ``sac_latent_summary.{csv,md}`` (mean ± std over seeds) and ``sac_latent.png``
+(learning curves).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import RESULTS, stamp, write_results
+
+OBS = ["latent", "embedding", "pixels", "state"]
+
+
+def run_one(task: str, obs: str, seed: int, args: argparse.Namespace) -> dict:
+    from agents.sac import SACConfig, train_sac
+
+    out = Path(args.work_dir) / task / f"{obs}-s{seed}"
+    done = out / "bench.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    cfg = SACConfig(task=task, obs=obs, total_steps=args.steps, learning_starts=min(1000, args.steps // 5),
+                    eval_every=max(1, args.steps // 4), eval_episodes=args.eval_episodes, seed=seed, out=str(out),
+                    progress=False, max_episode_steps=args.episode_steps, buffer_size=args.steps)
+    t0 = time.time()
+    res = train_sac(cfg)
+    row = {"task": task, "obs": obs, "seed": seed, "final_return": res["final_return"],
+           "curve": json.dumps(res["curve"]), "wall_s": time.time() - t0,
+           **stamp(seed, env_steps=args.steps, episode_steps=args.episode_steps, eval_episodes=args.eval_episodes,
+                   sac="sb3-defaults batch256 lr3e-4")}
+    done.write_text(json.dumps(row))
+    return row
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    fig = Figure(figsize=(5 * len(tasks), 3.5))
+    FigureCanvasAgg(fig)
+    for i, task in enumerate(tasks):
+        ax = fig.add_subplot(1, len(tasks), i + 1)
+        for j, obs in enumerate(OBS):
+            curves = [json.loads(r["curve"]) for r in rows if r["task"] == task and r["obs"] == obs]
+            if not curves:
+                continue
+            steps = [c["step"] for c in curves[0]]
+            vals = np.array([[c["return_mean"] for c in cur][: len(steps)] for cur in curves])
+            ax.plot(steps, vals.mean(0), label=obs, color=f"C{j}")
+            ax.fill_between(steps, vals.mean(0) - vals.std(0), vals.mean(0) + vals.std(0), color=f"C{j}", alpha=0.2)
+        ax.set_title(f"{task}: SAC eval return")
+        ax.set_xlabel("env steps")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=["reacher", "cheetah"], help="DMC tasks")
+    p.add_argument("--obs", nargs="+", default=OBS, help="observation kinds")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="seeds")
+    p.add_argument("--steps", type=int, default=5000, help="environment steps per run (equal for all)")
+    p.add_argument("--episode-steps", type=int, default=250, help="episode length (task steps, action repeat 2)")
+    p.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
+    p.add_argument("--work-dir", default="runs/bench-sac", help="run folders (not committed)")
+    args = p.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    rows = []
+    for task in args.tasks:
+        for seed in args.seeds:
+            for obs in args.obs:
+                rows.append(run_one(task, obs, seed, args))
+                logging.info("%s %s seed %d: final return %.1f", task, obs, seed, rows[-1]["final_return"])
+    cols = ["task", "obs", "seed", "final_return", "wall_s", "machine", "commit", "settings"]
+    write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
+                  notes=f"{args.steps} env steps per run; final deterministic return over {args.eval_episodes} "
+                        "episodes of a separate eval env.", columns=cols)
+    summ = []
+    for task in args.tasks:
+        for obs in args.obs:
+            v = np.array([r["final_return"] for r in rows if r["task"] == task and r["obs"] == obs])
+            if len(v):
+                summ.append({"task": task, "obs": obs, "seeds": len(v), "return": f"{v.mean():.1f} ± {v.std():.1f}",
+                             "wall_s_mean": float(np.mean([r["wall_s"] for r in rows if r["task"] == task and r["obs"] == obs]))})
+    write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds")
+    plot(rows, RESULTS / "sac_latent.png")
+
+
+if __name__ == "__main__":
+    main()
