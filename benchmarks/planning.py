@@ -66,7 +66,7 @@ def _train_ldp(task: str, ckpt: Path, run: Path, args: argparse.Namespace) -> st
 
     out = run / "ldp"
     if not (out / "ldp.pt").exists():
-        data, cache = prepare(task, Path(args.wm_runs).parent / "data")
+        data, cache = prepare(task, Path("runs/defaults"))
         train_ldp(load_world_model(ckpt, load_encoder=False), data, cache, LDPConfig(steps=args.ldp_steps),
                   out=out, progress=False)
     return str(out)

@@ -34,25 +34,13 @@ VARIANTS: dict[str, dict] = {
     "no_sdyn": {"use_sdyn": False},
     "muzero": {"method": "muzero"},
 }
-# Episode lengths long enough for 10-step open-loop rollouts at frameskip 5 after 3 history frames.
-DATA = {"wall": dict(episodes=80, max_steps=100), "pointmaze": dict(episodes=60, max_steps=100),
-        "reacher": dict(episodes=16, max_steps=250), "cheetah": dict(episodes=16, max_steps=250),
-        "lift": dict(episodes=24, max_steps=None), "can": dict(episodes=20, max_steps=None)}
 
 
 def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
-    """Collect and embed the benchmark dataset of ``task`` once."""
-    from tcwm_gym.data.collect import CollectConfig, collect
-    from tcwm_gym.data.embed import embed_dataset, embedding_path
-    from tcwm_gym.encoders import load_encoder
+    """The task's default dataset and token cache (shared with `tcwm build-default`)."""
+    from tcwm_gym.defaults import prepare_default_data
 
-    data = data_dir / f"{task}.h5"
-    if not data.exists():
-        collect(CollectConfig(task=task, out=str(data), seed=seed, **DATA[task]), progress=True)
-    cache = embedding_path(data, "efficientnet-lite0")
-    if not cache.exists():
-        embed_dataset(data, load_encoder("efficientnet-lite0"), progress=True)
-    return data, cache
+    return prepare_default_data(task, data_dir, seed)
 
 
 def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict:
@@ -68,7 +56,9 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, epochs=args.epochs,
                       steps_per_epoch=max(1, args.steps // args.epochs), threads=1, vis_steps=args.vis_steps,
                       resume=(out / "train_state.pt").exists())
-    summary = train(cfg, dict(VARIANTS[variant]), progress=False)
+    from tcwm_gym.defaults import RECIPES
+
+    summary = train(cfg, {"frameskip": RECIPES[task].frameskip, **VARIANTS[variant]}, progress=False)
     train_s = time.time() - t0
     m = evaluate(out / "best.safetensors", data, cache=cache, out_dir=out / "eval", horizons=10, progress=False,
                  seed=seed)
@@ -131,32 +121,37 @@ def plot(rows: list[dict], path: Path) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=["wall", "reacher", "lift"], help="one task per family")
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), help="methods / ablations")
+    p.add_argument("--variants", nargs="+", default=[v for v in VARIANTS if v != "muzero"], help="methods / ablations")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds")
-    p.add_argument("--steps", type=int, default=600, help="optimiser steps per run (same for every variant)")
-    p.add_argument("--epochs", type=int, default=6, help="epochs the steps are spread over")
-    p.add_argument("--vis-steps", type=int, default=150, help="visual decoder steps (for SSIM)")
-    p.add_argument("--work-dir", default="runs/bench-wm", help="datasets and runs (not committed)")
+    p.add_argument("--steps", type=int, default=250, help="optimiser steps per run (same for every variant)")
+    p.add_argument("--epochs", type=int, default=5, help="epochs the steps are spread over")
+    p.add_argument("--vis-steps", type=int, default=100, help="visual decoder steps (for SSIM)")
+    p.add_argument("--work-dir", default="runs/bench-wm", help="benchmark runs (not committed)")
+    p.add_argument("--data-dir", default="runs/defaults", help="datasets, shared with `tcwm build-default`")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     work = Path(args.work_dir)
-    rows = []
+    for task in args.tasks:  # data first, so a concurrent `tcwm build-default` finds it ready
+        prepare(task, Path(args.data_dir))
+    rows: list[dict] = []
     for task in args.tasks:
-        data, cache = prepare(task, work / "data")
+        data, cache = prepare(task, Path(args.data_dir))
         for seed in args.seeds:
             for v in args.variants:
                 rows.append(run_one(task, v, seed, data, cache, work / "runs", args))
                 logging.info("%s", {k: rows[-1][k] for k in ("task", "variant", "seed", "nmse_h1", "nmse_h5")})
+                _write(rows)  # tables are current after every run
+
+
+def _write(rows: list[dict]) -> None:
     write_results("world_model", rows, "World-model quality (held-out episodes)",
                   notes="Same dataset, token cache (efficientnet-lite0 stride32, 128 px) and step budget per row. "
                         "nmse = latent MSE / target-latent variance of open-loop rollouts at horizon h (model steps); "
                         "state_r2 = R² of a ridge probe fitted on encoded training latents, applied to predicted "
                         "validation latents; probe_r2 = train->val ridge probe from the encoded pooled latent.")
-    summ = summarise(rows)
-    write_results("world_model_summary", summ, "World-model quality, mean ± std over seeds")
+    write_results("world_model_summary", summarise(rows), "World-model quality, mean ± std over seeds")
     plot(rows, RESULTS / "world_model.png")
-
 
 if __name__ == "__main__":
     main()

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DefaultRecipe", "RECIPES", "build_default"]
+__all__ = ["DefaultRecipe", "RECIPES", "prepare_default_data", "build_default"]
 
 log = logging.getLogger(__name__)
 
@@ -39,31 +39,27 @@ class DefaultRecipe:
 
 # Budgets sized for a 2-core CPU: each build takes minutes, not hours.
 RECIPES: dict[str, DefaultRecipe] = {
+# Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
+# scripted manipulation demos end at success (Lift ~35 steps), so those use frameskip 2.
+RECIPES: dict[str, DefaultRecipe] = {
     "pointmaze": DefaultRecipe(episodes=60, max_steps=100),
-    "wall": DefaultRecipe(episodes=120, max_steps=50),
+    "wall": DefaultRecipe(episodes=60, max_steps=100),
     "pusht": DefaultRecipe(episodes=40, max_steps=150),
     "reacher": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
     "cheetah": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
     "hopper": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
-    "lift": DefaultRecipe(episodes=24),
-    "can": DefaultRecipe(episodes=20),
-    "square": DefaultRecipe(episodes=20),
+    "lift": DefaultRecipe(episodes=60, frameskip=2),
+    "can": DefaultRecipe(episodes=30, frameskip=2),
+    "square": DefaultRecipe(episodes=30, frameskip=2),
 }
 
 
-def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, out: str | Path | None = None,
-                  progress: bool = True, **recipe_overrides: Any) -> dict[str, Any]:
-    """Build (or rebuild) the default checkpoint of ``task``; returns the held-out summary.
-
-    Each stage is skipped when its output already exists, so an interrupted build resumes.
-    """
+def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, progress: bool = True,
+                         **recipe_overrides: Any) -> tuple[Path, Path]:
+    """Collect the task's default dataset and cache its EfficientNet-Lite0 tokens (once)."""
     from tcwm_gym.data.collect import CollectConfig, collect
     from tcwm_gym.data.embed import embed_dataset, embedding_path
     from tcwm_gym.encoders import load_encoder
-    from tcwm_gym.envs.factory import default_checkpoint
-    from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
-    from tcwm_gym.world_model.evaluate import evaluate
-    from tcwm_gym.world_model.train import TrainConfig, train
 
     if task not in RECIPES:
         raise ValueError(f"unknown task {task!r}; choose one of: {', '.join(RECIPES)}")
@@ -74,11 +70,26 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     if not data.exists():
         collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
                               seed=seed, workers=recipe.workers), progress=progress)
-    encoder = load_encoder("efficientnet-lite0")
-    cache = embedding_path(data, encoder.info.name)
+    cache = embedding_path(data, "efficientnet-lite0")
     if not cache.exists():
-        embed_dataset(data, encoder, progress=progress)
-    run = work / "run"
+        embed_dataset(data, load_encoder("efficientnet-lite0"), progress=progress)
+    return data, cache
+
+
+def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, out: str | Path | None = None,
+                  progress: bool = True, **recipe_overrides: Any) -> dict[str, Any]:
+    """Build (or rebuild) the default checkpoint of ``task``; returns the held-out summary.
+
+    Each stage is skipped when its output already exists, so an interrupted build resumes.
+    """
+    from tcwm_gym.envs.factory import default_checkpoint
+    from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
+    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    data, cache = prepare_default_data(task, work_dir, seed, progress, **recipe_overrides)
+    recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
+    run = Path(work_dir) / task / "run"
     if not (run / "best.safetensors").exists() or not (run / "best.json").exists():
         cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, epochs=recipe.epochs,
                           steps_per_epoch=recipe.steps_per_epoch, resume=(run / "train_state.pt").exists())
@@ -87,7 +98,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     weights, head = read_checkpoint(run / "best.safetensors")
     head.pop("format", None)
     head["recipe"] = {"command": f"tcwm build-default {task} --seed {seed}", **dataclasses.asdict(recipe),
-                      "seed": seed, "encoder": encoder.info.name, "profile": "cpu"}
+                      "seed": seed, "encoder": "efficientnet-lite0", "profile": "cpu"}
     head["metrics"] = {**head.get("metrics", {}), "heldout": metrics["summary"]}
     dest = Path(out) if out else default_checkpoint(task)
     save_checkpoint(dest, weights, head)
