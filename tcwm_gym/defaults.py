@@ -38,7 +38,6 @@ class DefaultRecipe:
 
 
 # Budgets sized for a 2-core CPU: each build takes minutes, not hours.
-RECIPES: dict[str, DefaultRecipe] = {
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
 # scripted manipulation demos end at success (Lift ~35 steps), so those use frameskip 2.
 RECIPES: dict[str, DefaultRecipe] = {
