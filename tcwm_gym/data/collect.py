@@ -206,12 +206,11 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
     returns = writer.returns()
     stats: dict[str, Any] = {"attempts": attempts, "accepted": len(keep),
                              "acceptance_rate": len(keep) / max(1, attempts)}
-    filt = getattr(probe_policy, "dataset_filter", None)
-    if filt is not None and keep:
-        r = np.array([returns[i] for i in keep])
-        mask = np.asarray(filt(r), dtype=bool)
+    mask = probe_policy.dataset_filter(np.array([returns[i] for i in keep])) if keep else None
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
         drop |= {i for i, m in zip(keep, mask) if not m}
-        stats.update(filtered_out=int((~mask).sum()), return_median=float(np.median(r)))
+        stats.update(filtered_out=int((~mask).sum()), return_median=float(np.median([returns[i] for i in keep])))
     stats["return_mean_kept"] = float(np.mean([returns[i] for i in keep if i not in drop])) if keep else 0.0
     path = writer.finalize(drop=drop, extra_meta={"policy_stats": stats, "config": _jsonable(asdict(cfg))})
     log.info("wrote %s: %s", path, stats)

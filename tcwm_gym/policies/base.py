@@ -34,6 +34,14 @@ class Policy(abc.ABC):
         """Whether a finished episode is kept in the dataset (default: always)."""
         return True
 
+    def dataset_filter(self, returns: np.ndarray) -> np.ndarray | None:
+        """A keep-mask over all accepted episodes' returns, applied when the file is finalised.
+
+        ``None`` (the default) keeps every episode; the DMC experts apply the paper's
+        return filter here, which needs the median of the whole collection.
+        """
+        return None
+
 
 class RandomPolicy(Policy):
     """Uniform random actions in ``[-1, 1]``, optionally held for ``repeat`` steps.

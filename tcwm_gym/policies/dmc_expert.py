@@ -131,6 +131,10 @@ class DMCExpertPolicy(Policy):
             action = action + self._rng.normal(0.0, self.noise, action.shape)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
 
+    def dataset_filter(self, returns: np.ndarray) -> np.ndarray:
+        """The paper's return filter over the collected episodes (see :func:`return_filter`)."""
+        return return_filter(returns)
+
 
 def evaluate(model: Any, task: str, episodes: int, seed: int, noise: float = 0.0) -> np.ndarray:
     """Episode returns of an SB3 model on ``task`` (deterministic action + optional noise)."""

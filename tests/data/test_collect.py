@@ -81,3 +81,23 @@ def test_cli_collect_info_and_errors(tmp_path, capsys):
     assert main(["tasks", "--json"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
     assert [r["task"] for r in rows] == ["pointmaze", "wall", "pusht", "reacher", "cheetah", "hopper", "lift", "can", "square"]
+
+
+def test_dataset_level_filter_drops_low_return_episodes(tmp_path, monkeypatch):
+    """A policy's dataset_filter (the DMC return filter) is applied when the file is finalised."""
+    from tcwm_gym.policies.base import RandomPolicy
+
+    def keep_first_two(self, returns):
+        return np.arange(len(returns)) < 2
+
+    monkeypatch.setattr(RandomPolicy, "dataset_filter", keep_first_two)
+    out = collect(CollectConfig(task="wall", episodes=4, max_steps=6, out=str(tmp_path / "f.h5"), image_size=16),
+                  progress=False)
+    _, summary = _arrays(out)
+    assert summary["episodes"] == 2 and summary["policy_stats"]["filtered_out"] == 2
+
+
+def test_return_filter_rule():
+    from tcwm_gym.policies.dmc_expert import return_filter
+
+    np.testing.assert_array_equal(return_filter(np.array([10.0, 100.0, 90.0, 80.0])), [False, True, True, True])
