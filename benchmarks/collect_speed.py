@@ -97,7 +97,8 @@ def main() -> None:
             rows.append({"kind": "encoder", "name": enc, "threads": threads, **r,
                          **stamp(args.seed, batch=args.batch, reps=args.reps, image_size=args.image_size)})
             print(rows[-1], flush=True)
-    cols = ["kind", "name", "threads", "ms_per_frame", "per_s", "tokens", "error", "machine", "seed", "commit", "settings"]
+    cols = ["kind", "name", "threads", "ms_per_frame", "per_s", "tokens", "error", "machine", "load1", "seed", "commit",
+            "settings"]
     write_results("collect_speed", rows, "Collection speed (frames/s per task, encoder images/s)",
                   notes="Steady state after one warm-up render/batch; each row measured in its own process.",
                   columns=cols)

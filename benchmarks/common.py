@@ -49,8 +49,11 @@ def commit() -> str:
 
 
 def stamp(seed: int | None, **settings: Any) -> dict[str, Any]:
-    """Columns every benchmark row carries: machine, seed, commit, settings."""
-    return {"machine": machine(), "seed": seed, "commit": commit(),
+    """Columns every benchmark row carries: machine, 1-min load average, seed, commit, settings.
+
+    The load average is recorded because other processes on a 2-core machine change timings.
+    """
+    return {"machine": machine(), "load1": round(os.getloadavg()[0], 2), "seed": seed, "commit": commit(),
             "settings": " ".join(f"{k}={v}" for k, v in settings.items())}
 
 

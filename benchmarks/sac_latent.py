@@ -88,7 +88,7 @@ def main() -> None:
             for obs in args.obs:
                 rows.append(run_one(task, obs, seed, args))
                 logging.info("%s %s seed %d: final return %.1f", task, obs, seed, rows[-1]["final_return"])
-    cols = ["task", "obs", "seed", "final_return", "wall_s", "machine", "commit", "settings"]
+    cols = ["task", "obs", "seed", "final_return", "wall_s", "machine", "load1", "commit", "settings"]
     write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
                   notes=f"{args.steps} env steps per run; final deterministic return over {args.eval_episodes} "
                         "episodes of a separate eval env.", columns=cols)
