@@ -72,7 +72,12 @@ def return_filter(returns: np.ndarray) -> np.ndarray:
     # With a negative median, 0.75 x median would be *above* the median; 1.25 x keeps
     # the same "not much worse than typical" meaning.
     factor = 0.75 if median >= 0 else 1.25
-    return r > factor * median
+    keep = r > factor * median
+    if median == 0.0:
+        # "Exceeds 0.75 x 0" would drop every typical episode of a policy that mostly scores
+        # 0 (our hopper expert); keep the episodes that are not below the median instead.
+        keep = r >= 0.0
+    return keep
 
 
 def _set_threads() -> None:

@@ -96,8 +96,3 @@ def test_dataset_level_filter_drops_low_return_episodes(tmp_path, monkeypatch):
     _, summary = _arrays(out)
     assert summary["episodes"] == 2 and summary["policy_stats"]["filtered_out"] == 2
 
-
-def test_return_filter_rule():
-    from tcwm_gym.policies.dmc_expert import return_filter
-
-    np.testing.assert_array_equal(return_filter(np.array([10.0, 100.0, 90.0, 80.0])), [False, True, True, True])

@@ -36,10 +36,13 @@ def test_return_filter_negative_median():
 
 def test_return_filter_edge_cases():
     assert return_filter(np.array([])).shape == (0,)
-    np.testing.assert_array_equal(return_filter(np.array([0.0, 0.0, 1.0])), [0, 0, 1])
-    mask = return_filter([5.0, -5.0])  # median 0: keep strictly positive returns
+    # median 0: keep the episodes that are not below it (else a mostly-zero policy keeps nothing)
+    np.testing.assert_array_equal(return_filter(np.array([0.0, 0.0, 1.0])), [1, 1, 1])
+    mask = return_filter([5.0, -5.0])
     assert mask.dtype == bool
     np.testing.assert_array_equal(mask, [True, False])
+    np.testing.assert_array_equal(return_filter(np.array([-10.0, -20.0, -11.0])), [True, False, True])
+    np.testing.assert_array_equal(return_filter(np.array([10.0, 100.0, 90.0, 80.0])), [False, True, True, True])
     np.testing.assert_array_equal(return_filter([4.0]), [True])  # 4 > 0.75 x 4
 
 
