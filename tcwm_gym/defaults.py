@@ -27,7 +27,7 @@ class DefaultRecipe:
     """Accepted episodes collected."""
     max_steps: int | None = None
     """Episode length (None: the task's own)."""
-    epochs: int = 12
+    epochs: int = 8
     """Training epochs."""
     steps_per_epoch: int = 100
     """Optimiser steps per epoch."""
@@ -41,15 +41,15 @@ class DefaultRecipe:
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
 # scripted manipulation demos end at success (Lift ~35 steps), so those use frameskip 2.
 RECIPES: dict[str, DefaultRecipe] = {
-    "pointmaze": DefaultRecipe(episodes=60, max_steps=100),
+    "pointmaze": DefaultRecipe(episodes=60, max_steps=100, epochs=12),
     "wall": DefaultRecipe(episodes=60, max_steps=100),
     "pusht": DefaultRecipe(episodes=40, max_steps=150),
     "reacher": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
-    "cheetah": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
-    "hopper": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
+    "cheetah": DefaultRecipe(episodes=12, max_steps=250, frameskip=2),
+    "hopper": DefaultRecipe(episodes=12, max_steps=250, frameskip=2),
     "lift": DefaultRecipe(episodes=60, frameskip=2),
-    "can": DefaultRecipe(episodes=30, frameskip=2),
-    "square": DefaultRecipe(episodes=30, frameskip=2),
+    "can": DefaultRecipe(episodes=16, frameskip=2),
+    "square": DefaultRecipe(episodes=16, frameskip=2),
 }
 
 
