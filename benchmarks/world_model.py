@@ -50,8 +50,12 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
 
     out = run_dir / task / f"{variant}-s{seed}"
     done = out / "bench.json"
-    if done.exists():
-        return json.loads(done.read_text())
+    # Finished rows are also kept (small JSON) under results/, so a later run on another
+    # machine continues the grid instead of recomputing it.
+    kept = RESULTS / "world_model_runs" / f"{task}-{variant}-s{seed}.json"
+    for path in (done, kept):
+        if path.exists():
+            return json.loads(path.read_text())
     t0 = time.time()
     cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, epochs=args.epochs,
                       steps_per_epoch=max(1, args.steps // args.epochs), threads=1, vis_steps=args.vis_steps,
@@ -77,6 +81,8 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                params=int(summary["params"]), steps=int(summary["step"]),
                **stamp(seed, steps=args.steps, epochs=args.epochs, batch=64, profile="cpu", threads=1))
     done.write_text(json.dumps(row))
+    kept.parent.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(row))
     return row
 
 

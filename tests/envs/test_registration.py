@@ -137,3 +137,15 @@ def test_registered_ids_pass_check_env(env_id):
     goal = gym.make(goal_id(task))
     assert goal.observation_space["desired_goal"].shape == env.observation_space.shape
     goal.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", [goal_id(t) for t in ENV_NAMES])
+def test_registered_goal_ids_pass_check_env(env_id):
+    task = task_from_id(env_id)
+    if not default_checkpoint(task).exists():
+        pytest.skip("no shipped checkpoint")
+    env = gym.make(env_id)
+    check_env(env.unwrapped)
+    sb3_check_env(env.unwrapped)
+    env.close()
