@@ -82,26 +82,30 @@ def main() -> None:
     p.add_argument("--work-dir", default="runs/bench-sac", help="run folders (not committed)")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    rows = []
+    rows: list[dict] = []
     for task in args.tasks:
         for seed in args.seeds:
             for obs in args.obs:
                 rows.append(run_one(task, obs, seed, args))
                 logging.info("%s %s seed %d: final return %.1f", task, obs, seed, rows[-1]["final_return"])
+                _write(rows, args)  # tables are current after every run
+
+
+def _write(rows: list[dict], args: argparse.Namespace) -> None:
     cols = ["task", "obs", "seed", "final_return", "wall_s", "machine", "load1", "commit", "settings"]
     write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
-                  notes=f"{args.steps} env steps per run; final deterministic return over {args.eval_episodes} "
-                        "episodes of a separate eval env.", columns=cols)
+                  notes=f"{args.steps} env steps per run (action repeat 2, {args.episode_steps}-step episodes); final "
+                        f"deterministic return over {args.eval_episodes} episodes of a separate eval env.", columns=cols)
     summ = []
-    for task in args.tasks:
-        for obs in args.obs:
-            v = np.array([r["final_return"] for r in rows if r["task"] == task and r["obs"] == obs])
-            if len(v):
+    for task in dict.fromkeys(r["task"] for r in rows):
+        for obs in dict.fromkeys(r["obs"] for r in rows):
+            sel = [r for r in rows if r["task"] == task and r["obs"] == obs]
+            if sel:
+                v = np.array([r["final_return"] for r in sel])
                 summ.append({"task": task, "obs": obs, "seeds": len(v), "return": f"{v.mean():.1f} ± {v.std():.1f}",
-                             "wall_s_mean": float(np.mean([r["wall_s"] for r in rows if r["task"] == task and r["obs"] == obs]))})
+                             "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
     write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds")
     plot(rows, RESULTS / "sac_latent.png")
-
 
 if __name__ == "__main__":
     main()
