@@ -46,6 +46,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_plan)
 
+    from agents.ldp import LDPConfig
+
+    p = sub.add_parser("train-ldp", help="train a latent diffusion planner + inverse dynamics on a checkpoint's latents")
+    p.add_argument("checkpoint", help="world-model checkpoint .safetensors")
+    p.add_argument("dataset", help="dataset (successful episodes are used) with its token cache")
+    p.add_argument("--out", required=True, help="folder for ldp.pt / ldp.json / metrics.json")
+    p.add_argument("--cache", default=None, help="token cache (default: <dataset>.<encoder>.emb.h5)")
+    add_config_args(p, LDPConfig, skip=("device",))
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=cmd_train_ldp)
+
     from tcwm_gym.defaults import RECIPES
 
     p = sub.add_parser("build-default", help="rebuild a task's shipped default checkpoint (collect, embed, train, eval)")
@@ -99,4 +110,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     cfg = config_from_args(PlanEvalConfig, args, checkpoint=args.checkpoint)
     summary = run_plan_eval(cfg, progress=not args.no_progress)
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}))
+    return 0
+
+
+def cmd_train_ldp(args: argparse.Namespace) -> int:
+    from agents.ldp import LDPConfig, train_ldp
+    from tcwm_gym.world_model import load_world_model
+
+    cfg = config_from_args(LDPConfig, args)
+    wm = load_world_model(args.checkpoint, load_encoder=False)
+    metrics = train_ldp(wm, args.dataset, args.cache, cfg, out=args.out, progress=not args.no_progress)
+    print(json.dumps({"out": args.out, **{k: v for k, v in metrics.items() if isinstance(v, (int, float, str))}}))
     return 0

@@ -38,3 +38,17 @@ def test_cli_plan_and_ldp_needs_a_planner(tmp_path, wall_checkpoint, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
     assert main(["plan", str(ckpt), "--planner", "ldp", "--episodes", "1", "--out", str(tmp_path / "q")]) == 2
     assert "--ldp" in capsys.readouterr().err
+
+
+def test_cli_train_ldp_then_plan_with_ldp(tmp_path, wall_checkpoint, capsys):
+    ckpt, ds = wall_checkpoint
+    cache = ds.with_name("dots.random.emb.h5")
+    assert main(["train-ldp", str(ckpt), str(ds), "--cache", str(cache), "--out", str(tmp_path / "ldp"),
+                 "--steps", "20", "--batch-size", "16", "--horizon", "2", "--execute", "1", "--diffusion-steps", "5",
+                 "--no-progress"]) == 0
+    assert (tmp_path / "ldp" / "ldp.pt").exists()
+    capsys.readouterr()
+    assert main(["plan", str(ckpt), "--planner", "ldp", "--ldp", str(tmp_path / "ldp"), "--episodes", "1",
+                 "--max-steps", "4", "--max-replans", "3", "--out", str(tmp_path / "q"), "--no-progress"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["planner"] == "ldp" and s["episodes"] == 1
