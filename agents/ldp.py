@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +38,7 @@ from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
 from agents.ldp_data import LDPData, build_ldp_data
 from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model.windows import Normalizer
+from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["LDPConfig", "LDPAgent", "train_ldp"]
 
@@ -198,12 +198,9 @@ class LDPAgent:
         meta = {"config": dataclasses.asdict(self.config), "dims": self.dims.tolist(),
                 "action_width": self.idm.action_width, "task": self.wm.task, "method": self.wm.method,
                 "frameskip": self.wm.frameskip, "latent_dim": int(self.wm.latent_dim)}
-        tmp = out / (WEIGHTS + ".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, out / WEIGHTS)
-        tmp = out / (CONFIG + ".tmp")
-        tmp.write_text(json.dumps(meta, indent=2))
-        os.replace(tmp, out / CONFIG)
+        with atomic_path(out / WEIGHTS) as tmp:
+            torch.save(state, tmp)
+        write_text_atomic(out / CONFIG, json.dumps(meta, indent=2))
         return out
 
     @classmethod
@@ -310,8 +307,6 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
     if out is not None:
         agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed)
         agent.save(out)
-        tmp = Path(out) / "metrics.json.tmp"
-        tmp.write_text(json.dumps(metrics, indent=2))
-        os.replace(tmp, Path(out) / "metrics.json")
+        write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2))
         metrics["out"] = str(out)
     return metrics

@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
+from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["PlanEvalConfig", "run_plan_eval"]
 
@@ -139,15 +139,11 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
                "success_rate": float(succ.mean()), "final_latent_distance": float(np.mean([r["final_latent_distance"] for r in rows])),
                "time_per_plan_s": float(np.mean([r["time_per_plan_s"] for r in rows])),
                "env_steps_mean": float(np.mean([r["env_steps"] for r in rows])), "config": asdict(cfg)}
-    tmp = out / "episodes.csv.tmp"
-    with tmp.open("w", newline="") as fh:
+    with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, out / "episodes.csv")
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, out / "summary.json")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     _strip_figure(strips, out / "episodes.png")
     summary["out"] = str(out)
     return summary
@@ -176,6 +172,5 @@ def _strip_figure(episodes: list[dict[str, Any]], path: Path, cols: int = 6) -> 
         fig.axes[r * 0].set_ylabel("")
         fig.axes[-len(panels)].set_title(f"seed {ep['seed']}: {'success' if ep['success'] else 'fail'}", fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=90)

@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
+from tcwm_gym.atomic import atomic_path
 
 __all__ = ["SACConfig", "make_env", "train_sac", "evaluate_policy_returns"]
 
@@ -144,9 +145,8 @@ def train_sac(cfg: SACConfig) -> dict[str, Any]:
     if not curve or curve[-1]["step"] != cfg.total_steps:
         rets = evaluate_policy_returns(model, eval_env, cfg.eval_episodes, seed=10_000 + cfg.seed)
         curve.append({"step": cfg.total_steps, "return_mean": float(np.mean(rets)), "return_std": float(np.std(rets))})
-    tmp = out / "model.zip.tmp.zip"
-    model.save(tmp)
-    os.replace(tmp, out / "model.zip")
+    with atomic_path(out / "model.zip", suffix=".zip") as tmp:
+        model.save(tmp)
     lines = ["step,return_mean,return_std"] + [f"{c['step']},{c['return_mean']},{c['return_std']}" for c in curve]
     (out / "evaluations.csv").write_text("\n".join(lines) + "\n")
     env.close()

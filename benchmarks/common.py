@@ -8,6 +8,7 @@ import platform
 import subprocess
 from pathlib import Path
 from typing import Any, Iterable
+from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -77,13 +78,9 @@ def write_results(name: str, rows: list[dict[str, Any]], title: str, notes: str 
     RESULTS.mkdir(parents=True, exist_ok=True)
     cols = list(columns or rows[0].keys())
     csv_path, md_path = RESULTS / f"{name}.csv", RESULTS / f"{name}.md"
-    tmp = csv_path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
+    with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, csv_path)
-    tmp = md_path.with_suffix(".md.tmp")
-    tmp.write_text(f"# {title}\n\n{notes}\n\n" + markdown_table(rows, cols))
-    os.replace(tmp, md_path)
+    write_text_atomic(md_path, f"# {title}\n\n{notes}\n\n" + markdown_table(rows, cols))
     return csv_path, md_path

@@ -36,6 +36,7 @@ from tcwm_gym.policies.base import Policy
 from tcwm_gym.policies.state_env import TaskStateEnv
 from tcwm_gym.tasks.base import Task
 from tcwm_gym.tasks.dmc import ACTION_REPEAT
+from tcwm_gym.atomic import write_bytes_atomic
 
 __all__ = ["DMCExpertPolicy", "return_filter", "train_expert", "expert_dir", "default_expert_path"]
 
@@ -162,10 +163,7 @@ def evaluate(model: Any, task: str, episodes: int, seed: int, noise: float = 0.0
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)  # readers never see a half-written expert
+    write_bytes_atomic(path, data)  # readers never see a half-written expert
 
 
 def train_expert(

@@ -10,13 +10,13 @@ the training recipe and held-out metrics. The JSON lives in the safetensors meta
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from tcwm_gym.errors import CheckpointError
+from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["CKPT_FORMAT", "save_checkpoint", "read_header", "read_checkpoint"]
 
@@ -37,13 +37,9 @@ def save_checkpoint(path: str | Path, state: dict[str, torch.Tensor], header: di
     path.parent.mkdir(parents=True, exist_ok=True)
     head = dict(header, format=CKPT_FORMAT)
     tensors = {k: v.detach().to("cpu").contiguous() for k, v in state.items()}
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={"tcwm": json.dumps(head, sort_keys=True)})
-    os.replace(tmp, path)
-    side = path.with_suffix(".json")
-    tmp = side.with_name(side.name + ".tmp")
-    tmp.write_text(json.dumps(head, indent=2, sort_keys=True))
-    os.replace(tmp, side)
+    with atomic_path(path) as tmp:
+        save_file(tensors, str(tmp), metadata={"tcwm": json.dumps(head, sort_keys=True)})
+    write_text_atomic(path.with_suffix(".json"), json.dumps(head, indent=2, sort_keys=True))
     return path
 
 

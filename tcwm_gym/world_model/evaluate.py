@@ -23,7 +23,6 @@ import io
 import json
 import logging
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +37,7 @@ from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
 from tcwm_gym.world_model.eval_metrics import latent_utilisation
 from tcwm_gym.world_model.eval_rollout import FrameSet, ValidationPass, encode_episode, episode_targets
 from tcwm_gym.world_model.probes import ALPHA, FOLDS, RidgeProbe, cv_probe, heldout_probe, r2_score, rmse
+from tcwm_gym.atomic import write_text_atomic
 
 __all__ = ["evaluate", "select_windows"]
 
@@ -250,9 +250,7 @@ def _summary(m: dict[str, Any]) -> dict[str, Any]:
 
 # -- outputs ------------------------------------------------------------------------------------
 def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def _csv_text(rows: list[dict[str, Any]]) -> str:

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from tcwm_gym.atomic import atomic_path
 
 __all__ = ["rollout_strip", "rollout_error", "training_curves", "latent_std"]
 
@@ -29,10 +29,8 @@ def _figure(w: float, h: float) -> Any:
 
 def _save(fig: Any, path: Path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
     return path
 
 

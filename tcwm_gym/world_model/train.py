@@ -19,7 +19,6 @@ import dataclasses
 import json
 import logging
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ from tcwm_gym.world_model.distributed import LossModule, init_distributed, is_ma
 from tcwm_gym.world_model.config import ModelConfig, get_profile
 from tcwm_gym.world_model.model import WorldModel
 from tcwm_gym.world_model.windows import Normalizer, WindowSampler, load_episodes
+from tcwm_gym.atomic import atomic_path
 
 __all__ = ["TrainConfig", "Trainer", "train"]
 
@@ -180,9 +180,8 @@ class Trainer:
             save_checkpoint(self.out / "best.safetensors", self.model.state_dict(), head)
         state = {"epoch": self.epoch, "step": self.step, "best_val": self.best_val, "opt": self.opt.state_dict(),
                  "torch_rng": torch.get_rng_state(), "history": self.history}
-        tmp = self.out / "train_state.pt.tmp"
-        torch.save(state, tmp)
-        os.replace(tmp, self.out / "train_state.pt")
+        with atomic_path(self.out / "train_state.pt") as tmp:
+            torch.save(state, tmp)
 
     def load(self) -> None:
         from tcwm_gym.world_model.checkpoint import read_checkpoint
