@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import platform
 import subprocess
@@ -12,7 +13,7 @@ from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
-__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table"]
+__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows"]
 
 
 def machine() -> str:
@@ -84,3 +85,27 @@ def write_results(name: str, rows: list[dict[str, Any]], title: str, notes: str 
         w.writerows(rows)
     write_text_atomic(md_path, f"# {title}\n\n{notes}\n\n" + markdown_table(rows, cols))
     return csv_path, md_path
+
+
+def keep_row(name: str, key: str, row: dict[str, Any]) -> Path:
+    """Keep one finished row as ``results/<name>_runs/<key>.json`` (small, committed).
+
+    Tables are rebuilt from all kept rows, so a benchmark run for a subset of tasks (or on
+    another machine) adds to the table instead of replacing it.
+    """
+    path = RESULTS / f"{name}_runs" / f"{key}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, json.dumps(row))
+    return path
+
+
+def kept_row(name: str, key: str) -> dict[str, Any] | None:
+    """The kept row ``key`` of benchmark ``name``, or None."""
+    path = RESULTS / f"{name}_runs" / f"{key}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def kept_rows(name: str, order: Any = None) -> list[dict[str, Any]]:
+    """All kept rows of benchmark ``name``, sorted by ``order(row)`` when given."""
+    rows = [json.loads(p.read_text()) for p in sorted((RESULTS / f"{name}_runs").glob("*.json"))]
+    return sorted(rows, key=order) if order else rows

@@ -19,7 +19,9 @@ import json
 import logging
 from pathlib import Path
 
-from benchmarks.common import stamp, write_results
+import numpy as np
+
+from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
 
 # Published numbers with their setups, shown next to ours (never mixed into our columns).
 ANCHORS = {
@@ -36,12 +38,19 @@ ANCHORS = {
 def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namespace) -> dict:
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
 
+    budget = _budget(planner, args)
+    key = f"{task}-{planner}-{method}-s{seed}-{budget}"
+    if (row := kept_row("planning", key)) is not None:
+        return row
     run = Path(args.wm_runs) / task / f"{method}-s{seed}"
     ckpt = run / "best.safetensors"
     if not ckpt.exists():
         raise FileNotFoundError(f"{ckpt} missing: run `python -m benchmarks.world_model --tasks {task} "
                                 f"--variants {method} --seeds {seed}` first")
-    out = run / f"plan-{planner}-e{args.episodes}-n{args.samples}-i{args.iterations}"
+    out = run / f"plan-{budget}"
+    legacy = run / f"plan-{planner}-e{args.episodes}-n{args.samples}-i{args.iterations}"
+    if args.max_steps is None and (legacy / "summary.json").exists():
+        out = legacy  # same settings, written before the folder name carried the step limit
     if (out / "summary.json").exists():
         s = json.loads((out / "summary.json").read_text())
     else:
@@ -50,13 +59,23 @@ def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namesp
             ldp_dir = _train_ldp(task, ckpt, run, args)
         cfg = PlanEvalConfig(checkpoint=str(ckpt), planner=planner, episodes=args.episodes, seed=99,
                              samples=args.samples, topk=max(2, args.samples // 10), iterations=args.iterations,
-                             max_replans=args.max_replans, out=str(out), ldp=ldp_dir)
+                             max_replans=args.max_replans, max_steps=args.max_steps, out=str(out), ldp=ldp_dir)
         s = run_plan_eval(cfg, progress=False)
-    return {"task": task, "method": method, "planner": planner, "wm_seed": seed, "episodes": s["episodes"],
-            "success_rate": s["success_rate"], "final_latent_distance": s["final_latent_distance"],
-            "time_per_plan_s": s["time_per_plan_s"], "anchor": ANCHORS.get(task, ""),
-            **stamp(seed, episodes=args.episodes, samples=args.samples, iterations=args.iterations,
-                    horizon=5, max_replans=args.max_replans, encoder="efficientnet-lite0 128px")}
+    row = {"task": task, "method": method, "planner": planner, "wm_seed": seed, "budget": budget,
+           "episodes": s["episodes"], "success_rate": s["success_rate"],
+           "final_latent_distance": s["final_latent_distance"], "time_per_plan_s": s["time_per_plan_s"],
+           "env_steps_mean": s.get("env_steps_mean", float("nan")), "anchor": ANCHORS.get(task, ""),
+           **stamp(seed, episodes=args.episodes, samples=args.samples, iterations=args.iterations,
+                   horizon=5, max_replans=args.max_replans, max_steps=args.max_steps or "task",
+                   encoder="efficientnet-lite0 128px")}
+    keep_row("planning", key, row)
+    return row
+
+
+def _budget(planner: str, args: argparse.Namespace) -> str:
+    """A short tag of the planner budget, part of each kept row's key."""
+    tag = f"e{args.episodes}-r{args.max_replans}" + (f"-t{args.max_steps}" if args.max_steps else "")
+    return f"cem-n{args.samples}-i{args.iterations}-{tag}" if planner == "cem" else f"ldp-{tag}"
 
 
 def _train_ldp(task: str, ckpt: Path, run: Path, args: argparse.Namespace) -> str:
@@ -82,23 +101,88 @@ def main() -> None:
     p.add_argument("--samples", type=int, default=100, help="CEM samples (DINO-WM: 300)")
     p.add_argument("--iterations", type=int, default=5, help="CEM iterations (DINO-WM: 10 / 30)")
     p.add_argument("--max-replans", type=int, default=20, help="replanning budget per episode")
+    p.add_argument("--max-steps", type=int, default=None, help="env-step limit per episode (default: the task's)")
     p.add_argument("--ldp-steps", type=int, default=2000, help="LDP training steps")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    rows = []
     for planner, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks or [])):
         for task in tasks:
             for seed in args.seeds:
                 for method in args.methods:
-                    rows.append(_plan(task, method, seed, planner, args))
-                    logging.info("%s", {k: rows[-1][k] for k in ("task", "method", "wm_seed", "success_rate",
-                                                                 "time_per_plan_s")})
-    write_results("planning", rows, "Goal-reaching success (CEM / LDP), TC-WM vs DINO-WM",
-                  notes="Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm info`), cpu-profile "
-                        "models trained for the same step budget, reduced CEM budget on 2 CPU cores. The anchor "
-                        "column quotes published numbers with their (different) setups; it is not comparable "
-                        "one-to-one.")
+                    row = _plan(task, method, seed, planner, args)
+                    logging.info("%s", {k: row[k] for k in ("task", "method", "wm_seed", "success_rate",
+                                                            "time_per_plan_s")})
+                    write_tables(kept_rows("planning", order=_order))  # current after every run
+
+
+def _order(row: dict) -> tuple:
+    from tcwm_gym.tasks import TASKS
+
+    tasks = list(TASKS)
+    return (row["budget"], tasks.index(row["task"]) if row["task"] in tasks else len(tasks),
+            row["method"] != "tcwm", row["method"], row["wm_seed"])
+
+
+NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm info`), cpu-profile models trained "
+         "for the same optimiser-step budget by `benchmarks.world_model`, reduced CEM budget on 2 CPU cores, "
+         "episode seeds 99 + k. The anchor column quotes published numbers with their (different) setups: "
+         "DINOv2 ViT-S at 224 px, thousands of trajectories, GPU-scale CEM; it is not comparable one-to-one.")
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Mean ± std over world-model seeds per (budget, task, method)."""
+    out = []
+    groups = dict.fromkeys((r["budget"], r["task"], r["method"]) for r in rows)
+    for budget, task, method in groups:
+        sel = [r for r in rows if (r["budget"], r["task"], r["method"]) == (budget, task, method)]
+        sr = np.array([r["success_rate"] for r in sel])
+        tp = np.array([r["time_per_plan_s"] for r in sel])
+        fd = np.array([r["final_latent_distance"] for r in sel])
+        out.append({"task": task, "method": method, "planner": sel[0]["planner"], "budget": budget,
+                    "seeds": len(sel), "episodes_per_seed": sel[0]["episodes"],
+                    "success_rate": f"{sr.mean():.2f} ± {sr.std():.2f}",
+                    "time_per_plan_s": f"{tp.mean():.2f} ± {tp.std():.2f}",
+                    "final_latent_distance": f"{fd.mean():.2f} ± {fd.std():.2f}", "anchor": sel[0]["anchor"]})
+    return out
+
+
+def write_tables(rows: list[dict]) -> None:
+    """Per-run and per-method tables plus a bar chart of success and time per plan."""
+    cols = ["task", "method", "planner", "wm_seed", "budget", "episodes", "success_rate", "final_latent_distance",
+            "time_per_plan_s", "env_steps_mean", "machine", "load1", "commit", "settings"]
+    write_results("planning", rows, "Goal-reaching success (CEM / LDP), TC-WM vs DINO-WM, per run", notes=NOTES,
+                  columns=cols)
+    write_results("planning_summary", summarise(rows), "Goal-reaching success, mean ± std over world-model seeds",
+                  notes=NOTES)
+    plot(rows, RESULTS / "planning.png")
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    keys = list(dict.fromkeys((r["task"], r["planner"]) for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    fig = Figure(figsize=(max(6.0, 1.6 * len(keys)), 5.5))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 1)
+    width = 0.8 / max(1, len(methods))
+    for j, m in enumerate(methods):
+        for i, k in enumerate(keys):
+            sel = [r for r in rows if (r["task"], r["planner"]) == k and r["method"] == m]
+            if not sel:
+                continue
+            for ax, col in zip(axes, ("success_rate", "time_per_plan_s")):
+                v = np.array([r[col] for r in sel], dtype=float)
+                ax.bar(i + j * width, v.mean(), width, yerr=v.std(), color=f"C{j}", capsize=3,
+                       label=m if i == 0 else None)
+    for ax, title in zip(axes, ("success rate (mean ± std over seeds)", "time per plan [s]")):
+        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(keys))], [f"{t}\n{p}" for t, p in keys])
+        ax.set_title(title)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, stamp, write_results
+from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
 
 VARIANTS: dict[str, dict] = {
     "tcwm": {},
@@ -52,10 +52,11 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     done = out / "bench.json"
     # Finished rows are also kept (small JSON) under results/, so a later run on another
     # machine continues the grid instead of recomputing it.
-    kept = RESULTS / "world_model_runs" / f"{task}-{variant}-s{seed}.json"
-    for path in (done, kept):
-        if path.exists():
-            return json.loads(path.read_text())
+    key = f"{task}-{variant}-s{seed}"
+    if (row := kept_row("world_model", key)) is not None:
+        return row
+    if done.exists():
+        return json.loads(done.read_text())
     t0 = time.time()
     cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, epochs=args.epochs,
                       steps_per_epoch=max(1, args.steps // args.epochs), threads=1, vis_steps=args.vis_steps,
@@ -81,9 +82,17 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                params=int(summary["params"]), steps=int(summary["step"]),
                **stamp(seed, steps=args.steps, epochs=args.epochs, batch=64, profile="cpu", threads=1))
     done.write_text(json.dumps(row))
-    kept.parent.mkdir(parents=True, exist_ok=True)
-    kept.write_text(json.dumps(row))
+    keep_row("world_model", key, row)
     return row
+
+
+def row_order(row: dict) -> tuple:
+    """Table order: task (registry order), variant (VARIANTS order), seed."""
+    from tcwm_gym.tasks import TASKS
+
+    tasks, variants = list(TASKS), list(VARIANTS)
+    return (tasks.index(row["task"]) if row["task"] in tasks else len(tasks),
+            variants.index(row["variant"]) if row["variant"] in variants else len(variants), row["seed"])
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -147,7 +156,7 @@ def main() -> None:
             for v in args.variants:
                 rows.append(run_one(task, v, seed, data, cache, work / "runs", args))
                 logging.info("%s", {k: rows[-1][k] for k in ("task", "variant", "seed", "nmse_h1", "nmse_h5")})
-                _write(rows)  # tables are current after every run
+                _write(kept_rows("world_model", order=row_order))  # every kept row, current after each run
 
 
 def _write(rows: list[dict]) -> None:

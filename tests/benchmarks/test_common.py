@@ -22,3 +22,14 @@ def test_write_results_writes_csv_and_markdown(tmp_path, monkeypatch):
 def test_stamp_names_machine_commit_and_load():
     s = common.stamp(7, a=1)
     assert s["seed"] == 7 and "cores" in s["machine"] and s["commit"] and s["load1"] >= 0
+
+
+def test_kept_rows_accumulate_across_runs(tmp_path, monkeypatch):
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    common.keep_row("bench", "b-s1", {"task": "b", "seed": 1})
+    common.keep_row("bench", "a-s0", {"task": "a", "seed": 0})
+    assert common.kept_row("bench", "a-s0") == {"task": "a", "seed": 0}
+    assert common.kept_row("bench", "missing") is None
+    rows = common.kept_rows("bench", order=lambda r: -r["seed"])
+    assert [r["task"] for r in rows] == ["b", "a"]
+    assert not list((tmp_path / "bench_runs").glob("*.tmp"))
