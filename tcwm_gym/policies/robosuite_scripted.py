@@ -2,7 +2,7 @@
 
 Each policy is a small state machine over phases such as *approach -> descend -> grasp ->
 lift*, driving the grip site with proportional control in OSC_POSE delta space. Poses are
-read from the live simulator through :class:`~tcwm_gym.tasks.robosuite_tasks.RobosuiteTask`
+read from the live simulator through :class:`~tcwm_gym.tasks.robosuite_base.RobosuiteTask`
 (``eef_pos``, ``eef_mat``, ``object_pos`` ...). Per-episode randomness (Gaussian action
 noise and small grasp offsets) comes only from the ``rng`` given to :meth:`reset`, so a
 dataset is reproducible. Only successful episodes are kept (:meth:`accept`).
