@@ -14,15 +14,15 @@ run), ``sac_latent_summary.{csv,md}`` (mean ± std over seeds) and ``sac_latent.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
+import re
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, stamp, write_results
+from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
 
 OBS = ["latent", "embedding", "pixels", "state"]
 
@@ -30,41 +30,57 @@ OBS = ["latent", "embedding", "pixels", "state"]
 def run_one(task: str, obs: str, seed: int, args: argparse.Namespace) -> dict:
     from agents.sac import SACConfig, train_sac
 
+    key = f"{task}-{obs}-s{seed}-{args.steps}steps"
+    if (row := kept_row("sac_latent", key)) is not None:
+        return row
     out = Path(args.work_dir) / task / f"{obs}-s{seed}"
     done = out / "bench.json"
     if done.exists():
-        return json.loads(done.read_text())
+        row = json.loads(done.read_text())
+        # Older rows carry the budget only in `settings`; a run at another budget is redone.
+        m = re.search(r"env_steps=(\d+)", row.get("settings", ""))
+        if int(row.get("env_steps") or (m.group(1) if m else -1)) == args.steps:
+            row["env_steps"] = args.steps
+            keep_row("sac_latent", key, row)
+            return row
     cfg = SACConfig(task=task, obs=obs, total_steps=args.steps, learning_starts=min(1000, args.steps // 5),
                     eval_every=max(1, args.steps // 4), eval_episodes=args.eval_episodes, seed=seed, out=str(out),
                     progress=False, max_episode_steps=args.episode_steps, buffer_size=args.steps)
     t0 = time.time()
     res = train_sac(cfg)
-    row = {"task": task, "obs": obs, "seed": seed, "final_return": res["final_return"],
+    row = {"task": task, "obs": obs, "seed": seed, "env_steps": args.steps, "final_return": res["final_return"],
            "curve": json.dumps(res["curve"]), "wall_s": time.time() - t0,
            **stamp(seed, env_steps=args.steps, episode_steps=args.episode_steps, eval_episodes=args.eval_episodes,
                    sac="sb3-defaults batch256 lr3e-4")}
     done.write_text(json.dumps(row))
+    keep_row("sac_latent", key, row)
     return row
+
+
+def _order(row: dict) -> tuple:
+    return (row["task"] != "reacher", row["task"], row["env_steps"], row["seed"], OBS.index(row["obs"]))
 
 
 def plot(rows: list[dict], path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    tasks = list(dict.fromkeys(r["task"] for r in rows))
-    fig = Figure(figsize=(5 * len(tasks), 3.5))
+    panels = list(dict.fromkeys((r["task"], r["env_steps"]) for r in rows))
+    fig = Figure(figsize=(5 * len(panels), 3.5))
     FigureCanvasAgg(fig)
-    for i, task in enumerate(tasks):
-        ax = fig.add_subplot(1, len(tasks), i + 1)
+    for i, (task, steps_total) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), i + 1)
         for j, obs in enumerate(OBS):
-            curves = [json.loads(r["curve"]) for r in rows if r["task"] == task and r["obs"] == obs]
+            curves = [json.loads(r["curve"]) for r in rows
+                      if (r["task"], r["env_steps"], r["obs"]) == (task, steps_total, obs)]
             if not curves:
                 continue
-            steps = [c["step"] for c in curves[0]]
-            vals = np.array([[c["return_mean"] for c in cur][: len(steps)] for cur in curves])
+            n = min(len(c) for c in curves)
+            steps = [c["step"] for c in curves[0][:n]]
+            vals = np.array([[c["return_mean"] for c in cur][:n] for cur in curves])
             ax.plot(steps, vals.mean(0), label=obs, color=f"C{j}")
             ax.fill_between(steps, vals.mean(0) - vals.std(0), vals.mean(0) + vals.std(0), color=f"C{j}", alpha=0.2)
-        ax.set_title(f"{task}: SAC eval return")
+        ax.set_title(f"{task}: SAC eval return ({len(curves)} seeds)", fontsize=10)
         ax.set_xlabel("env steps")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -82,27 +98,28 @@ def main() -> None:
     p.add_argument("--work-dir", default="runs/bench-sac", help="run folders (not committed)")
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    rows: list[dict] = []
     for task in args.tasks:
         for seed in args.seeds:
             for obs in args.obs:
-                rows.append(run_one(task, obs, seed, args))
-                logging.info("%s %s seed %d: final return %.1f", task, obs, seed, rows[-1]["final_return"])
-                _write(rows, args)  # tables are current after every run
+                row = run_one(task, obs, seed, args)
+                logging.info("%s %s seed %d: final return %.1f", task, obs, seed, row["final_return"])
+                _write(kept_rows("sac_latent", order=_order))  # every kept row, current after each run
 
 
-def _write(rows: list[dict], args: argparse.Namespace) -> None:
-    cols = ["task", "obs", "seed", "final_return", "wall_s", "machine", "load1", "commit", "settings"]
+def _write(rows: list[dict]) -> None:
+    cols = ["task", "obs", "seed", "env_steps", "final_return", "wall_s", "machine", "load1", "commit", "settings"]
     write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
-                  notes=f"{args.steps} env steps per run (action repeat 2, {args.episode_steps}-step episodes); final "
-                        f"deterministic return over {args.eval_episodes} episodes of a separate eval env.", columns=cols)
+                  notes="Rows with the same task and env_steps share simulator, reward, episode length (settings), "
+                        "SAC hyper-parameters and seeds; only the observation differs. Env steps are agent steps "
+                        "(action repeat 2). final_return: deterministic policy on a separate eval env.", columns=cols)
     summ = []
-    for task in dict.fromkeys(r["task"] for r in rows):
-        for obs in dict.fromkeys(r["obs"] for r in rows):
-            sel = [r for r in rows if r["task"] == task and r["obs"] == obs]
+    for task, steps in dict.fromkeys((r["task"], r["env_steps"]) for r in rows):
+        for obs in OBS:
+            sel = [r for r in rows if (r["task"], r["env_steps"], r["obs"]) == (task, steps, obs)]
             if sel:
                 v = np.array([r["final_return"] for r in sel])
-                summ.append({"task": task, "obs": obs, "seeds": len(v), "return": f"{v.mean():.1f} ± {v.std():.1f}",
+                summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(v),
+                             "return": f"{v.mean():.1f} ± {v.std():.1f}",
                              "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
     write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds")
     plot(rows, RESULTS / "sac_latent.png")
