@@ -156,20 +156,22 @@ def _strip_figure(episodes: list[dict[str, Any]], path: Path, cols: int = 6) -> 
 
     if not episodes:
         return
-    fig = Figure(figsize=(1.6 * (cols + 1), 1.7 * len(episodes)))
-    FigureCanvasAgg(fig)
-    for r, ep in enumerate(episodes):
+    rows = []
+    for ep in episodes:
         frames = ep["frames"]
         idx = np.linspace(0, len(frames) - 1, num=min(cols, len(frames))).round().astype(int)
-        panels = [frames[i] for i in idx] + ([ep["goal_frame"]] if ep["goal_frame"] is not None else [])
+        rows.append([frames[i] for i in idx] + ([ep["goal_frame"]] if ep["goal_frame"] is not None else []))
+    width = max(len(p) for p in rows)  # short episodes need fewer columns
+    fig = Figure(figsize=(1.6 * width, 1.7 * len(episodes)))
+    FigureCanvasAgg(fig)
+    for r, (ep, panels) in enumerate(zip(episodes, rows)):
         for c, img in enumerate(panels):
-            ax = fig.add_subplot(len(episodes), cols + 1, r * (cols + 1) + c + 1)
+            ax = fig.add_subplot(len(episodes), width, r * width + c + 1)
             ax.imshow(img)
             ax.set_xticks([])
             ax.set_yticks([])
             if c == len(panels) - 1 and ep["goal_frame"] is not None:
                 ax.set_title("goal", fontsize=8)
-        fig.axes[r * 0].set_ylabel("")
         fig.axes[-len(panels)].set_title(f"seed {ep['seed']}: {'success' if ep['success'] else 'fail'}", fontsize=8)
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
