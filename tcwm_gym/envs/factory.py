@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # torch-heavy imports stay out of module import time
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
     from tcwm_gym.world_model.api import TCWMWorldModel
 
-__all__ = ["CHECKPOINT_DIR_ENV", "default_checkpoint", "checkpoint_task", "resolve_world_model", "clear_model_cache",
+__all__ = ["make_latent_vec_env_entry", "CHECKPOINT_DIR_ENV", "default_checkpoint", "checkpoint_task", "resolve_world_model", "clear_model_cache",
            "task_from_id", "make_latent_env", "make_planning_env", "make_latent_vec_env"]
 
 log = logging.getLogger(__name__)
@@ -210,3 +210,15 @@ def make_latent_vec_env(task_or_id: str, num_envs: int, checkpoint: str | Path |
                         vectorization_mode=vectorization_mode, vector_kwargs=vkw,
                         image_size=_image_size(wm, image_size), **env_kwargs)
     return TCWMVectorObservationWrapper(venv, wm, latent=latent, history=history, task=task)
+
+
+def make_latent_vec_env_entry(num_envs: int, task: str, sub_envs: str = "sync", **kwargs: Any
+                              ) -> "TCWMVectorObservationWrapper":
+    """The ``vector_entry_point`` of the ``TCWM-<Name>-v0`` ids (what ``gym.make_vec`` calls).
+
+    ``gym.make_vec("TCWM-Wall-v0", num_envs=4)`` returns the batched latent vector env
+    (one encoder call for all sub-envs); ``sub_envs="async"`` runs the simulators in worker
+    processes. ``gym.make_vec(..., vectorization_mode="async")`` still works too, with a
+    world model per worker instead of one batched call.
+    """
+    return make_latent_vec_env(task, num_envs, vectorization_mode=sub_envs, **kwargs)

@@ -3,7 +3,8 @@
 For each task ``<Name>`` (PointMaze, Wall, PushT, Reacher, Cheetah, Hopper, Lift, Can, Square):
 
 * ``TCWM-<Name>-v0``: latent observations (``TaskEnv`` + ``TCWMObservationWrapper``), kwargs
-  ``checkpoint=None, latent="pooled", history=1, image_size=None, ...``;
+  ``checkpoint=None, latent="pooled", history=1, image_size=None, ...``; ``gym.make_vec`` on it
+  gives the batched ``TCWMVectorObservationWrapper`` (``sub_envs="sync" | "async"``);
 * ``TCWM-<Name>-Goal-v0``: the goal-conditioned :class:`TCWMPlanningEnv`;
 * ``TCWMTask-<Name>-v0``: the raw ``TaskEnv`` (pixels + proprio) for pixel/state baselines.
 
@@ -56,15 +57,16 @@ def task_id(task: str) -> str:
 def register_envs() -> None:
     """Register all ids; ids already registered (e.g. on re-import) are left alone."""
     entries = (
-        (latent_id, "tcwm_gym.envs.factory:make_latent_env"),
-        (goal_id, "tcwm_gym.envs.factory:make_planning_env"),
-        (task_id, "tcwm_gym.envs.task_env:TaskEnv"),
+        (latent_id, "tcwm_gym.envs.factory:make_latent_env", "tcwm_gym.envs.factory:make_latent_vec_env_entry"),
+        (goal_id, "tcwm_gym.envs.factory:make_planning_env", None),
+        (task_id, "tcwm_gym.envs.task_env:TaskEnv", None),
     )
     for task in ENV_NAMES:
-        for make_id, entry_point in entries:
+        for make_id, entry_point, vector_entry_point in entries:
             env_id = make_id(task)
             if env_id not in gym.registry:
-                gym.register(id=env_id, entry_point=entry_point, kwargs={"task": task})
+                gym.register(id=env_id, entry_point=entry_point, vector_entry_point=vector_entry_point,
+                             kwargs={"task": task})
 
 
 register_envs()

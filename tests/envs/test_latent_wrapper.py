@@ -190,3 +190,19 @@ def test_async_forkserver_vector_env_matches_sync(ckpt):
     finally:
         asyn.close()
         sync.close()
+
+
+def test_make_vec_on_registered_id_gives_the_batched_wrapper(ckpt):
+    import gymnasium as gym
+
+    venv = gym.make_vec("TCWM-Wall-v0", num_envs=2, checkpoint=ckpt, history=2, max_episode_steps=3)
+    try:
+        assert isinstance(venv, TCWMVectorObservationWrapper) and venv.num_envs == 2
+        ref = make_latent_vec_env("wall", 2, checkpoint=ckpt, history=2, max_episode_steps=3)
+        np.testing.assert_allclose(venv.reset(seed=3)[0], ref.reset(seed=3)[0], atol=1e-6)
+        acts = np.stack([ACTIONS[0], ACTIONS[1]])
+        np.testing.assert_allclose(venv.step(acts)[0], ref.step(acts)[0], atol=1e-6)
+        assert venv.spec is not None and venv.spec.id == "TCWM-Wall-v0"
+        ref.close()
+    finally:
+        venv.close()
