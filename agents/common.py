@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["split_frameskip", "as_history", "as_single"]
+__all__ = ["split_frameskip", "as_history", "as_single", "RandomAgent"]
 
 
 def split_frameskip(actions: Any, frameskip: int) -> np.ndarray:
@@ -46,3 +46,24 @@ def as_single(z: Any, device: torch.device | str = "cpu") -> Tensor:
     if z.dim() != 2:
         raise ValueError(f"a single latent must be (N, d) or (1, N, d); got {tuple(z.shape)}")
     return z
+
+
+class RandomAgent:
+    """Uniform random actions with the planners' interface: the baseline of the plan protocol.
+
+    ``env_actions`` returns ``execute * frameskip`` env actions per call, the same number CEM
+    executes per plan, so both run under the same replanning budget.
+    """
+
+    def __init__(self, action_space: Any, frameskip: int, execute: int = 5, seed: int = 0) -> None:
+        self.low = np.asarray(action_space.low, dtype=np.float32)
+        self.high = np.asarray(action_space.high, dtype=np.float32)
+        self.n = int(execute) * int(frameskip)
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def env_actions(self, z_now: Any = None, z_goal: Any = None) -> np.ndarray:
+        """``(execute * frameskip, action_dim)`` float32 actions; the latents are ignored."""
+        return self.rng.uniform(self.low, self.high, size=(self.n, self.low.size)).astype(np.float32)

@@ -36,8 +36,8 @@ class PlanEvalConfig:
 
     checkpoint: str
     """World-model checkpoint (.safetensors)."""
-    planner: Literal["cem", "ldp"] = "cem"
-    """Planner: CEM-MPC or latent diffusion planning."""
+    planner: Literal["cem", "ldp", "random"] = "cem"
+    """Planner: CEM-MPC, latent diffusion planning, or uniform random actions (baseline)."""
     episodes: int = 50
     """Evaluation episodes."""
     seed: int = 99
@@ -68,7 +68,11 @@ class PlanEvalConfig:
     """torch CPU threads."""
 
 
-def _make_agent(cfg: PlanEvalConfig, wm: Any) -> Any:
+def _make_agent(cfg: PlanEvalConfig, wm: Any, action_space: Any) -> Any:
+    if cfg.planner == "random":
+        from agents.common import RandomAgent
+
+        return RandomAgent(action_space, wm.frameskip, execute=cfg.execute, seed=cfg.seed)
     if cfg.planner == "cem":
         from agents.cem import CEMAgent, CEMConfig
 
@@ -126,7 +130,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{cfg.planner}")
     out.mkdir(parents=True, exist_ok=True)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=cfg.max_steps)
-    agent = _make_agent(cfg, wm)
+    agent = _make_agent(cfg, wm, env.action_space)
     rows, strips = [], []
     for k in tqdm(range(cfg.episodes), desc=f"plan {cfg.planner} {wm.task}", disable=not progress):
         ep = _episode(env, agent, cfg, cfg.seed + k, keep_frames=k < cfg.strip_episodes)

@@ -42,24 +42,29 @@ def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namesp
     key = f"{task}-{planner}-{method}-s{seed}-{budget}"
     if (row := kept_row("planning", key)) is not None:
         return row
-    run = Path(args.wm_runs) / task / f"{method}-s{seed}"
+    # The random baseline acts in the TC-WM env of the same seed (its latents only feed the
+    # reported latent distance); success is the simulator's own test either way.
+    random = method == "random"
+    run = Path(args.wm_runs) / task / f"{'tcwm' if random else method}-s{seed}"
     ckpt = run / "best.safetensors"
     if not ckpt.exists():
         raise FileNotFoundError(f"{ckpt} missing: run `python -m benchmarks.world_model --tasks {task} "
                                 f"--variants {method} --seeds {seed}` first")
-    out = run / f"plan-{budget}"
+    out = run / (f"plan-random-{budget}" if random else f"plan-{budget}")
     legacy = run / f"plan-{planner}-e{args.episodes}-n{args.samples}-i{args.iterations}"
-    if args.max_steps is None and (legacy / "summary.json").exists():
+    if not random and args.max_steps is None and (legacy / "summary.json").exists():
         out = legacy  # same settings, written before the folder name carried the step limit
     if (out / "summary.json").exists():
         s = json.loads((out / "summary.json").read_text())
     else:
         ldp_dir = None
-        if planner == "ldp":
+        if planner == "ldp" and not random:
             ldp_dir = _train_ldp(task, ckpt, run, args)
-        cfg = PlanEvalConfig(checkpoint=str(ckpt), planner=planner, episodes=args.episodes, seed=99,
+        cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="random" if random else planner, episodes=args.episodes,
+                             seed=99,
                              samples=args.samples, topk=max(2, args.samples // 10), iterations=args.iterations,
-                             max_replans=args.max_replans, max_steps=args.max_steps, out=str(out), ldp=ldp_dir)
+                             max_replans=args.max_replans, max_steps=args.max_steps, out=str(out), ldp=ldp_dir,
+                             execute=_execute(planner))
         s = run_plan_eval(cfg, progress=False)
     row = {"task": task, "method": method, "planner": planner, "wm_seed": seed, "budget": budget,
            "episodes": s["episodes"], "success_rate": s["success_rate"],
@@ -70,6 +75,14 @@ def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namesp
                    encoder="efficientnet-lite0 128px")}
     keep_row("planning", key, row)
     return row
+
+
+def _execute(planner: str) -> int:
+    """Model steps run per plan: CEM's default, or the LDP agent's H_a (random copies it)."""
+    from agents.ldp import LDPConfig
+    from agents.plan_eval import PlanEvalConfig
+
+    return LDPConfig().execute if planner == "ldp" else PlanEvalConfig.execute
 
 
 def _budget(planner: str, args: argparse.Namespace) -> str:
@@ -95,7 +108,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cem-tasks", nargs="+", default=["wall", "pointmaze"], help="tasks planned with CEM")
     p.add_argument("--ldp-tasks", nargs="*", default=["lift"], help="tasks planned with LDP")
-    p.add_argument("--methods", nargs="+", default=["tcwm", "dinowm"], help="world models compared")
+    p.add_argument("--methods", nargs="+", default=["tcwm", "dinowm", "random"],
+                   help="world models compared (random: uniform random actions, same step budget)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
     p.add_argument("--episodes", type=int, default=10, help="episodes per (task, method, seed)")
     p.add_argument("--samples", type=int, default=100, help="CEM samples (DINO-WM: 300)")
@@ -121,7 +135,8 @@ def _order(row: dict) -> tuple:
 
     tasks = list(TASKS)
     return (row["budget"], tasks.index(row["task"]) if row["task"] in tasks else len(tasks),
-            row["method"] != "tcwm", row["method"], row["wm_seed"])
+            ["tcwm", "dinowm", "random"].index(row["method"]) if row["method"] in ("tcwm", "dinowm", "random") else 3,
+            row["method"], row["wm_seed"])
 
 
 NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm info`), cpu-profile models trained "

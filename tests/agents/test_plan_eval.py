@@ -52,3 +52,27 @@ def test_cli_train_ldp_then_plan_with_ldp(tmp_path, wall_checkpoint, capsys):
                  "--max-steps", "4", "--max-replans", "3", "--out", str(tmp_path / "q"), "--no-progress"]) == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert s["planner"] == "ldp" and s["episodes"] == 1
+
+
+def test_random_baseline_runs_the_same_protocol(tmp_path, wall_checkpoint):
+    ckpt, _ = wall_checkpoint
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="random", episodes=2, seed=99, max_steps=12, execute=1,
+                         max_replans=3, out=str(tmp_path / "rand"), strip_episodes=0)
+    s = run_plan_eval(cfg, progress=False)
+    rows = list(csv.DictReader((tmp_path / "rand" / "episodes.csv").open()))
+    # execute=1 model step = frameskip env actions per "plan"; the replanning budget still applies.
+    assert all(int(r["plans"]) <= 3 for r in rows) and s["planner"] == "random"
+    again = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "out": str(tmp_path / "again")}), progress=False)
+    assert np.isclose(again["final_latent_distance"], s["final_latent_distance"])
+
+
+def test_random_agent_respects_the_action_space():
+    import gymnasium as gym
+
+    from agents.common import RandomAgent
+
+    agent = RandomAgent(gym.spaces.Box(-0.5, 2.0, (3,), np.float32), frameskip=2, execute=4, seed=1)
+    a = agent.env_actions()
+    assert a.shape == (8, 3) and a.dtype == np.float32 and a.min() >= -0.5 and a.max() <= 2.0
+    agent.reset(seed=1)
+    np.testing.assert_array_equal(agent.env_actions(), a)
