@@ -48,6 +48,9 @@ def as_single(z: Any, device: torch.device | str = "cpu") -> Tensor:
     return z
 
 
+_STREAM = 0x52414E44  # "RAND": this agent's own seed stream
+
+
 class RandomAgent:
     """Uniform random actions with the planners' interface: the baseline of the plan protocol.
 
@@ -62,7 +65,9 @@ class RandomAgent:
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
+        # Never the bare seed: the env seeds its own np_random (which draws the goal) from the
+        # same integer, and a generator built from it would replay the goal's random rollout.
+        self.rng = np.random.default_rng(None if seed is None else [int(seed), _STREAM])
 
     def env_actions(self, z_now: Any = None, z_goal: Any = None) -> np.ndarray:
         """``(execute * frameskip, action_dim)`` float32 actions; the latents are ignored."""

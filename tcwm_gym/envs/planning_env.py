@@ -13,7 +13,8 @@ Goals come from ``reset(options=...)``:
 * ``{"goal_image": uint8 (H, W, 3), "goal_proprio": (P,) optional}``: no goal state; without
   ``goal_proprio`` the training mean proprio is used to encode the goal;
 * ``{"goal_from_dataset": (path, episode, step)}``: frame, proprio and state of a recorded step;
-* nothing: ``task.sample_goal(self.np_random)`` (the evaluation protocol).
+* nothing: ``task.sample_goal(self.np_random)`` (the evaluation protocol), redrawn while the
+  start state already satisfies it.
 
 ``distance_threshold=None`` calibrates the latent threshold once, at the first reset, as
 0.1 x the median pooled-latent distance between the start frames of four fixed seeds
@@ -56,6 +57,8 @@ CALIBRATION_SEEDS = (10000, 10001, 10002, 10003)
 """Start states whose latent spread sets the default ``distance_threshold``."""
 CALIBRATION_FRACTION = 0.1
 """Default threshold = this fraction of the median start-to-start latent distance."""
+GOAL_TRIES = 20
+"""Sampled goals already reached at the start are redrawn at most this many times."""
 _GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset"}
 
 
@@ -321,15 +324,31 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
                 proprio = self.wm.proprio_norm.mean
         elif "goal_from_dataset" in options:
             frame, proprio, state = self._dataset_goal(options["goal_from_dataset"])
+        elif "goal_state" in options:
+            state = np.asarray(options["goal_state"], dtype=np.float64)
+            frame, proprio = self._render_state(state)
         else:
-            state = (np.asarray(options["goal_state"], dtype=np.float64) if "goal_state" in options
-                     else self.task.sample_goal(self.np_random))
+            state = self._sample_goal()
             frame, proprio = self._render_state(state)
         self._goal_state = state
         self._goal_frame = np.array(frame, dtype=np.uint8, copy=True)
         self._goal_z = self._encode(frame, proprio)
         if hasattr(self.task, "set_goal"):
             self.task.set_goal(state)
+
+    def _sample_goal(self) -> np.ndarray:
+        """A goal from the task's sampler that the start state does not already satisfy.
+
+        Samplers that roll out from the current state (DMC, Push-T) or draw any free cell
+        (PointMaze) can return a goal within the success radius; such an episode would count
+        as solved with zero actions, so it is redrawn (up to ``GOAL_TRIES`` times).
+        """
+        for _ in range(GOAL_TRIES):
+            goal = self.task.sample_goal(self.np_random)
+            if not self.task.is_success(goal):
+                return goal
+        raise RuntimeError(f"{self.task.spec.name}: {GOAL_TRIES} sampled goals were all reached at the start; "
+                           "the task's success threshold is too loose for its goal sampler")
 
     def _render_state(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         current = self.task.get_state()

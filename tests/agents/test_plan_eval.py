@@ -76,3 +76,7 @@ def test_random_agent_respects_the_action_space():
     assert a.shape == (8, 3) and a.dtype == np.float32 and a.min() >= -0.5 and a.max() <= 2.0
     agent.reset(seed=1)
     np.testing.assert_array_equal(agent.env_actions(), a)
+    # Not the env's stream: a generator seeded like the env's np_random draws other numbers
+    # (otherwise the agent would replay the goal sampler's random rollout).
+    env_like = np.random.default_rng(1).uniform(-0.5, 2.0, size=(8, 3)).astype(np.float32)
+    assert not np.allclose(a, env_like)

@@ -218,3 +218,23 @@ def test_render_and_step_before_reset(ckpt):
     np.testing.assert_array_equal(env.render(), start)
     assert start.shape == (16, 16, 3) and start.dtype == np.uint8
     assert _env(ckpt).render() is None
+
+
+def test_sampled_goals_already_reached_at_the_start_are_redrawn(ckpt, monkeypatch):
+    env = _env(ckpt)
+    env.reset(seed=3)
+    real = WallTask.sample_goal
+    drawn = []
+
+    def sampler(self, rng):  # the first draw is the start state itself, which is "reached"
+        goal = self.get_state() if not drawn else real(self, rng)
+        drawn.append(goal)
+        return goal
+
+    monkeypatch.setattr(WallTask, "sample_goal", sampler)
+    _, info = env.reset(seed=4)
+    assert len(drawn) == 2 and not info["is_success"]
+    np.testing.assert_array_equal(env.goal_state, drawn[1])
+    monkeypatch.setattr(WallTask, "sample_goal", lambda self, rng: self.get_state())
+    with pytest.raises(RuntimeError, match="reached at the start"):
+        env.reset(seed=5)
