@@ -159,7 +159,8 @@ class CEMPlanner:
 
 
 def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: float = 0.0,
-                     goal_proprio: Any = None, a_hist: Any = None) -> CostFn:
+                     goal_proprio: Any = None, a_hist: Any = None, rollout: Callable[..., Any] | None = None
+                     ) -> CostFn:
     """DINO-WM's planning objective for a :class:`~tcwm_gym.world_model.TCWMWorldModel`.
 
     ``cost = mean over tokens and dims of (z_hat_K - z_goal)^2`` for the last predicted latent
@@ -176,8 +177,11 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
         alpha_proprio: weight of the proprio term.
         goal_proprio: raw goal proprio ``(P,)`` (tcwm with ``alpha_proprio > 0``).
         a_hist: env actions between the history frames ``(H0 - 1, fs * A)`` when ``H0 > 1``.
+        rollout: ``rollout(z_hist, actions, a_hist=..., return_proprio=...)`` used for the
+            batched imagination, e.g. :meth:`TCWMPlanningEnv.imagine`; default ``wm.rollout``.
     """
     dev = wm.device
+    rollout = rollout or wm.rollout
     zh, zg = as_history(z_hist, dev), as_single(z_goal, dev)
     if zh.shape[-2:] != zg.shape:
         raise ValueError(f"z_hist {tuple(zh.shape)} and z_goal {tuple(zg.shape)} must share (N, d)")
@@ -197,7 +201,7 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
         n = actions.shape[0]
         hist = zh.expand(n, *zh.shape[1:])
         ahn = None if ah is None else ah.expand(n, *ah.shape[1:])
-        out = wm.rollout(hist, actions, a_hist=ahn, return_proprio=use_head)
+        out = rollout(hist, actions, a_hist=ahn, return_proprio=use_head)
         z_last = (out[0] if use_head else out)[:, -1]
         if dinowm:
             vis, prop = wm.model.split_latent(z_last - zg)
@@ -224,11 +228,14 @@ class CEMAgent:
     Args:
         wm: a :class:`~tcwm_gym.world_model.TCWMWorldModel`.
         config: CEM and MPC settings.
+        rollout: the batched imagination to plan through (default ``wm.rollout``); ``tcwm plan``
+            passes :meth:`TCWMPlanningEnv.imagine`.
     """
 
-    def __init__(self, wm: Any, config: CEMConfig = CEMConfig()) -> None:
+    def __init__(self, wm: Any, config: CEMConfig = CEMConfig(), rollout: Callable[..., Any] | None = None) -> None:
         self.wm = wm
         self.config = config
+        self.rollout = rollout
         self.planner = CEMPlanner(config)
         self.action_width = int(wm.frameskip) * int(wm.action_dim)
         self.reset()
@@ -259,7 +266,7 @@ class CEMAgent:
             init_mean: warm start ``(K, fs * A)``; zeros when ``None``.
         """
         cfg = self.config
-        cost = latent_goal_cost(self.wm, z_hist, z_goal, cfg.alpha_proprio, goal_proprio, a_hist)
+        cost = latent_goal_cost(self.wm, z_hist, z_goal, cfg.alpha_proprio, goal_proprio, a_hist, self.rollout)
         best, info = self.planner.optimize(cost, (cfg.horizon, self.action_width), init_mean=init_mean)
         self.replans += 1
         self.plan_times.append(info["time_s"])
@@ -267,8 +274,11 @@ class CEMAgent:
         log.debug("CEM plan %d: cost %.4g in %.2fs", self.replans, info["cost"], info["time_s"])
         return best.clamp(-1.0, 1.0).cpu().numpy().astype(np.float32)
 
-    def act(self, z_now: Tensor, z_goal: Tensor, goal_proprio: Any = None) -> np.ndarray:
+    def act(self, z_now: Tensor, z_goal: Tensor, goal_proprio: Any = None, a_hist: Any = None) -> np.ndarray:
         """Replan from ``z_now`` and return the ``execute`` model steps to run, ``(execute, fs * A)``.
+
+        ``z_now`` is the current latent ``(N, d)`` or an observed history ``(H0, N, d)`` with
+        the actions between its frames in ``a_hist``.
 
         Raises:
             RuntimeError: when the replanning budget is spent (see :attr:`exhausted`).
@@ -277,10 +287,10 @@ class CEMAgent:
             raise RuntimeError(f"replanning budget of {self.config.max_replans} plans is spent; call reset()")
         k = self.config.execute
         init = None if self._prev is None else CEMPlanner.shift(self._prev, k)
-        plan = self.plan(z_now, z_goal, goal_proprio=goal_proprio, init_mean=init)
+        plan = self.plan(z_now, z_goal, a_hist=a_hist, goal_proprio=goal_proprio, init_mean=init)
         self._prev = torch.from_numpy(plan)
         return plan[:k]
 
-    def env_actions(self, z_now: Tensor, z_goal: Tensor, goal_proprio: Any = None) -> np.ndarray:
+    def env_actions(self, z_now: Tensor, z_goal: Tensor, goal_proprio: Any = None, a_hist: Any = None) -> np.ndarray:
         """:meth:`act` split into env steps: ``(execute * frameskip, action_dim)``."""
-        return split_frameskip(self.act(z_now, z_goal, goal_proprio), self.wm.frameskip)
+        return split_frameskip(self.act(z_now, z_goal, goal_proprio, a_hist), self.wm.frameskip)

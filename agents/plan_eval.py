@@ -60,6 +60,8 @@ class PlanEvalConfig:
     """Weight of the proprio term of the CEM cost (DINO-WM: 0 Maze, 1 Push-T/Wall)."""
     max_replans: int = 50
     """Replanning budget per episode."""
+    plan_history: bool = False
+    """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
     """Output folder (default: <checkpoint dir>/plan-<planner>)."""
     strip_episodes: int = 3
@@ -68,18 +70,18 @@ class PlanEvalConfig:
     """torch CPU threads."""
 
 
-def _make_agent(cfg: PlanEvalConfig, wm: Any, action_space: Any) -> Any:
+def _make_agent(cfg: PlanEvalConfig, wm: Any, env: Any) -> Any:
     if cfg.planner == "random":
         from agents.common import RandomAgent
 
-        return RandomAgent(action_space, wm.frameskip, execute=cfg.execute, seed=cfg.seed)
+        return RandomAgent(env.action_space, wm.frameskip, execute=cfg.execute, seed=cfg.seed)
     if cfg.planner == "cem":
         from agents.cem import CEMAgent, CEMConfig
 
         return CEMAgent(wm, CEMConfig(horizon=cfg.horizon, samples=cfg.samples, topk=cfg.topk,
                                       iterations=cfg.iterations, execute=cfg.execute,
                                       alpha_proprio=cfg.alpha_proprio, max_replans=cfg.max_replans,
-                                      seed=cfg.seed))
+                                      seed=cfg.seed), rollout=env.imagine)
     from agents.ldp import LDPAgent
 
     if not cfg.ldp:
@@ -100,7 +102,11 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, seed: int, keep_frames: 
         if plans >= cfg.max_replans:
             break
         t0 = time.perf_counter()
-        actions = agent.env_actions(env.current_latent(), env.goal_latent())
+        if cfg.plan_history and cfg.planner == "cem":
+            z_hist, a_hist = env.history()
+            actions = agent.env_actions(z_hist[0], env.goal_latent(), a_hist=None if a_hist is None else a_hist[0])
+        else:
+            actions = agent.env_actions(env.current_latent(), env.goal_latent())
         t_plan += time.perf_counter() - t0
         plans += 1
         for a in actions:
@@ -130,7 +136,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{cfg.planner}")
     out.mkdir(parents=True, exist_ok=True)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=cfg.max_steps)
-    agent = _make_agent(cfg, wm, env.action_space)
+    agent = _make_agent(cfg, wm, env)
     rows, strips = [], []
     for k in tqdm(range(cfg.episodes), desc=f"plan {cfg.planner} {wm.task}", disable=not progress):
         ep = _episode(env, agent, cfg, cfg.seed + k, keep_frames=k < cfg.strip_episodes)

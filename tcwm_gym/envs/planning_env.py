@@ -193,7 +193,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         a = np.stack([np.concatenate(self._acts[i:i + fs]) for i in idx[:-1]])[None]
         return z, torch.as_tensor(a, dtype=torch.float32, device=z.device)
 
-    def imagine(self, z_hist: Tensor | None, actions: Any, a_hist: Any = None) -> Tensor:
+    def imagine(self, z_hist: Tensor | None, actions: Any, a_hist: Any = None, return_proprio: bool = False) -> Any:
         """Predicted latents for a batch of action sequences (``wm.rollout``).
 
         Args:
@@ -203,8 +203,11 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
             a_hist: actions between the ``z_hist`` frames ``(B, H-1, frameskip * A)``
                 (ignored when ``z_hist`` is ``None``).
 
+            return_proprio: also return the proprio head's raw predictions ``(B, K, P)``.
+
         Returns:
-            ``(B, K, N, d)`` predicted latents (no gradients).
+            ``(B, K, N, d)`` predicted latents (no gradients), with the proprio predictions
+            when ``return_proprio``.
         """
         acts = torch.as_tensor(np.asarray(actions, dtype=np.float32) if not isinstance(actions, Tensor) else actions,
                                dtype=torch.float32)
@@ -215,7 +218,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
             b = acts.shape[0]
             z_hist = z.expand(b, *z.shape[1:])
             a_hist = None if ah is None else ah.expand(b, *ah.shape[1:])
-        return self.wm.rollout(z_hist, acts, a_hist=a_hist)
+        return self.wm.rollout(z_hist, acts, a_hist=a_hist, return_proprio=return_proprio)
 
     # -- gymnasium API ----------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None

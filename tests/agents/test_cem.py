@@ -221,3 +221,18 @@ def test_agent_plans_executes_and_warm_starts(wm, monkeypatch):
     assert len(agent.plan_times) == 2 and agent.exhausted
     with pytest.raises(RuntimeError, match="budget"):
         agent.act(z0, zg)
+
+
+def test_agent_plans_through_a_given_rollout_with_history(wm):
+    z0, z1 = _latent(wm, 0), _latent(wm, 1)
+    calls = []
+
+    def imagine(z_hist, actions, a_hist=None, return_proprio=False):  # e.g. TCWMPlanningEnv.imagine
+        calls.append((tuple(z_hist.shape), None if a_hist is None else tuple(a_hist.shape)))
+        return wm.rollout(z_hist, actions, a_hist=a_hist, return_proprio=return_proprio)
+
+    cfg = CEMConfig(samples=16, topk=4, iterations=2, execute=1, max_replans=3, seed=0)
+    via = CEMAgent(wm, cfg, rollout=imagine).act(torch.stack([z0, z1]), z1, a_hist=np.zeros((1, 4), np.float32))
+    assert calls == [((16, 2, 4, 16), (16, 1, 4))] * 2  # one batched call per CEM iteration, history kept
+    direct = CEMAgent(wm, cfg).act(torch.stack([z0, z1]), z1, a_hist=np.zeros((1, 4), np.float32))
+    np.testing.assert_allclose(via, direct)

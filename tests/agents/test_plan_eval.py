@@ -80,3 +80,23 @@ def test_random_agent_respects_the_action_space():
     # (otherwise the agent would replay the goal sampler's random rollout).
     env_like = np.random.default_rng(1).uniform(-0.5, 2.0, size=(8, 3)).astype(np.float32)
     assert not np.allclose(a, env_like)
+
+
+def test_cem_plans_through_the_env_and_can_use_the_history(tmp_path, wall_checkpoint, monkeypatch):
+    from tcwm_gym.envs.planning_env import TCWMPlanningEnv
+
+    ckpt, _ = wall_checkpoint
+    shapes = []
+    real = TCWMPlanningEnv.imagine
+
+    def spy(self, z_hist, actions, a_hist=None, return_proprio=False):
+        shapes.append(tuple(z_hist.shape[:2]))
+        return real(self, z_hist, actions, a_hist=a_hist, return_proprio=return_proprio)
+
+    monkeypatch.setattr(TCWMPlanningEnv, "imagine", spy)
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), episodes=1, seed=99, max_steps=12, horizon=2, samples=8, topk=2,
+                         iterations=1, execute=1, max_replans=3, out=str(tmp_path / "h"), strip_episodes=0,
+                         plan_history=True)
+    run_plan_eval(cfg, progress=False)
+    # The history grows from the reset frame up to num_hist frames, one model step apart.
+    assert shapes and shapes[0] == (8, 1) and max(s[1] for s in shapes) > 1
