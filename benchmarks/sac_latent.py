@@ -118,10 +118,15 @@ def _write(rows: list[dict]) -> None:
             sel = [r for r in rows if (r["task"], r["env_steps"], r["obs"]) == (task, steps, obs)]
             if sel:
                 v = np.array([r["final_return"] for r in sel])
+                # Area under the learning curve: less noisy than the last evaluation alone.
+                auc = np.array([np.mean([c["return_mean"] for c in json.loads(r["curve"])]) for r in sel])
                 summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(v),
                              "return": f"{v.mean():.1f} ± {v.std():.1f}",
+                             "curve_mean_return": f"{auc.mean():.1f} ± {auc.std():.1f}",
                              "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
-    write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds")
+    write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds",
+                  notes="return: the last evaluation; curve_mean_return: the mean over all evaluations of the run "
+                        "(area under the learning curve), then mean ± std over seeds.")
     plot(rows, RESULTS / "sac_latent.png")
 
 if __name__ == "__main__":
