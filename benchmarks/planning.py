@@ -173,11 +173,18 @@ def write_tables(rows: list[dict]) -> None:
     plot(rows, RESULTS / "planning.png")
 
 
+def _label(key: tuple, keys: list[tuple]) -> str:
+    """``task / planner``, plus the budget's replanning/step limits when the task has several."""
+    task, planner, budget = key
+    several = sum(k[:2] == (task, planner) for k in keys) > 1
+    return f"{task}\n{planner}" + (f"\ne{budget.split('-e', 1)[-1]}" if several else "")
+
+
 def plot(rows: list[dict], path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    keys = list(dict.fromkeys((r["task"], r["planner"]) for r in rows))
+    keys = list(dict.fromkeys((r["task"], r["planner"], r["budget"]) for r in rows))  # never mix budgets
     methods = list(dict.fromkeys(r["method"] for r in rows))
     fig = Figure(figsize=(max(6.0, 1.6 * len(keys)), 5.5))
     FigureCanvasAgg(fig)
@@ -185,7 +192,7 @@ def plot(rows: list[dict], path: Path) -> None:
     width = 0.8 / max(1, len(methods))
     for j, m in enumerate(methods):
         for i, k in enumerate(keys):
-            sel = [r for r in rows if (r["task"], r["planner"]) == k and r["method"] == m]
+            sel = [r for r in rows if (r["task"], r["planner"], r["budget"]) == k and r["method"] == m]
             if not sel:
                 continue
             for ax, col in zip(axes, ("success_rate", "time_per_plan_s")):
@@ -193,7 +200,7 @@ def plot(rows: list[dict], path: Path) -> None:
                 ax.bar(i + j * width, v.mean(), width, yerr=v.std(), color=f"C{j}", capsize=3,
                        label=m if i == 0 else None)
     for ax, title in zip(axes, ("success rate (mean ± std over seeds)", "time per plan [s]")):
-        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(keys))], [f"{t}\n{p}" for t, p in keys])
+        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(keys))], [_label(k, keys) for k in keys], fontsize=8)
         ax.set_title(title)
         ax.legend(fontsize=8)
     fig.tight_layout()
