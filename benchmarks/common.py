@@ -8,12 +8,15 @@ import os
 import platform
 import subprocess
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
+
+import numpy as np
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
-__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows"]
+__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows",
+           "group_rows", "mean_std", "rank"]
 
 
 def machine() -> str:
@@ -109,3 +112,24 @@ def kept_rows(name: str, order: Any = None) -> list[dict[str, Any]]:
     """All kept rows of benchmark ``name``, sorted by ``order(row)`` when given."""
     rows = [json.loads(p.read_text()) for p in sorted((RESULTS / f"{name}_runs").glob("*.json"))]
     return sorted(rows, key=order) if order else rows
+
+
+def group_rows(rows: Iterable[dict[str, Any]], *keys: str) -> dict[tuple, list[dict[str, Any]]]:
+    """Rows grouped by their values of ``keys``; groups keep first-seen order."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+    return groups
+
+
+def mean_std(values: Iterable[Any], digits: int = 2) -> str:
+    """``"mean ± std"`` of the finite values (NaNs ignored), or ``"nan"`` when there are none."""
+    v = np.asarray(list(values), dtype=float)
+    if not np.isfinite(v).any():
+        return "nan"
+    return f"{np.nanmean(v):.{digits}f} ± {np.nanstd(v):.{digits}f}"
+
+
+def rank(value: Any, order: Sequence[Any]) -> int:
+    """Position of ``value`` in ``order`` (unknown values sort last): a table-order key."""
+    return order.index(value) if value in order else len(order)

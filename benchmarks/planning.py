@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
+from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, rank, stamp, write_results
 
 # Published numbers with their setups, shown next to ours (never mixed into our columns).
 ANCHORS = {
@@ -51,9 +51,6 @@ def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namesp
         raise FileNotFoundError(f"{ckpt} missing: run `python -m benchmarks.world_model --tasks {task} "
                                 f"--variants {method} --seeds {seed}` first")
     out = run / (f"plan-random-{budget}" if random else f"plan-{budget}")
-    legacy = run / f"plan-{planner}-e{args.episodes}-n{args.samples}-i{args.iterations}"
-    if not random and args.max_steps is None and (legacy / "summary.json").exists():
-        out = legacy  # same settings, written before the folder name carried the step limit
     if (out / "summary.json").exists():
         s = json.loads((out / "summary.json").read_text())
     else:
@@ -108,7 +105,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cem-tasks", nargs="+", default=["wall", "pointmaze"], help="tasks planned with CEM")
     p.add_argument("--ldp-tasks", nargs="*", default=["lift"], help="tasks planned with LDP")
-    p.add_argument("--methods", nargs="+", default=["tcwm", "dinowm", "random"],
+    p.add_argument("--methods", nargs="+", default=METHODS,
                    help="world models compared (random: uniform random actions, same step budget)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
     p.add_argument("--episodes", type=int, default=10, help="episodes per (task, method, seed)")
@@ -130,13 +127,14 @@ def main() -> None:
                     write_tables(kept_rows("planning", order=_order))  # current after every run
 
 
+METHODS = ["tcwm", "dinowm", "random"]
+"""Table order of the compared methods."""
+
+
 def _order(row: dict) -> tuple:
     from tcwm_gym.tasks import TASKS
 
-    tasks = list(TASKS)
-    return (row["budget"], tasks.index(row["task"]) if row["task"] in tasks else len(tasks),
-            ["tcwm", "dinowm", "random"].index(row["method"]) if row["method"] in ("tcwm", "dinowm", "random") else 3,
-            row["method"], row["wm_seed"])
+    return row["budget"], rank(row["task"], list(TASKS)), rank(row["method"], METHODS), row["method"], row["wm_seed"]
 
 
 NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm info`), cpu-profile models trained "
@@ -147,19 +145,11 @@ NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm 
 
 def summarise(rows: list[dict]) -> list[dict]:
     """Mean ± std over world-model seeds per (budget, task, method)."""
-    out = []
-    groups = dict.fromkeys((r["budget"], r["task"], r["method"]) for r in rows)
-    for budget, task, method in groups:
-        sel = [r for r in rows if (r["budget"], r["task"], r["method"]) == (budget, task, method)]
-        sr = np.array([r["success_rate"] for r in sel])
-        tp = np.array([r["time_per_plan_s"] for r in sel])
-        fd = np.array([r["final_latent_distance"] for r in sel])
-        out.append({"task": task, "method": method, "planner": sel[0]["planner"], "budget": budget,
-                    "seeds": len(sel), "episodes_per_seed": sel[0]["episodes"],
-                    "success_rate": f"{sr.mean():.2f} ± {sr.std():.2f}",
-                    "time_per_plan_s": f"{tp.mean():.2f} ± {tp.std():.2f}",
-                    "final_latent_distance": f"{fd.mean():.2f} ± {fd.std():.2f}", "anchor": sel[0]["anchor"]})
-    return out
+    return [{"task": task, "method": method, "planner": sel[0]["planner"], "budget": budget, "seeds": len(sel),
+             "episodes_per_seed": sel[0]["episodes"], **{c: mean_std(r[c] for r in sel) for c in
+                                                         ("success_rate", "time_per_plan_s", "final_latent_distance")},
+             "anchor": sel[0]["anchor"]}
+            for (budget, task, method), sel in group_rows(rows, "budget", "task", "method").items()]
 
 
 def write_tables(rows: list[dict]) -> None:

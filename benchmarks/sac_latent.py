@@ -16,13 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import re
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
+from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, stamp, write_results
 
 OBS = ["latent", "embedding", "pixels", "state"]
 
@@ -37,10 +36,7 @@ def run_one(task: str, obs: str, seed: int, args: argparse.Namespace) -> dict:
     done = out / "bench.json"
     if done.exists():
         row = json.loads(done.read_text())
-        # Older rows carry the budget only in `settings`; a run at another budget is redone.
-        m = re.search(r"env_steps=(\d+)", row.get("settings", ""))
-        if int(row.get("env_steps") or (m.group(1) if m else -1)) == args.steps:
-            row["env_steps"] = args.steps
+        if row.get("env_steps") == args.steps:  # a finished run whose kept row was removed; other budgets rerun
             keep_row("sac_latent", key, row)
             return row
     cfg = SACConfig(task=task, obs=obs, total_steps=args.steps, learning_starts=min(1000, args.steps // 5),
@@ -113,17 +109,13 @@ def _write(rows: list[dict]) -> None:
                         "SAC hyper-parameters and seeds; only the observation differs. Env steps are agent steps "
                         "(action repeat 2). final_return: deterministic policy on a separate eval env.", columns=cols)
     summ = []
-    for task, steps in dict.fromkeys((r["task"], r["env_steps"]) for r in rows):
-        for obs in OBS:
-            sel = [r for r in rows if (r["task"], r["env_steps"], r["obs"]) == (task, steps, obs)]
-            if sel:
-                v = np.array([r["final_return"] for r in sel])
-                # Area under the learning curve: less noisy than the last evaluation alone.
-                auc = np.array([np.mean([c["return_mean"] for c in json.loads(r["curve"])]) for r in sel])
-                summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(v),
-                             "return": f"{v.mean():.1f} ± {v.std():.1f}",
-                             "curve_mean_return": f"{auc.mean():.1f} ± {auc.std():.1f}",
-                             "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
+    for (task, steps, obs), sel in group_rows(rows, "task", "env_steps", "obs").items():
+        # Area under the learning curve: less noisy than the last evaluation alone.
+        auc = [np.mean([c["return_mean"] for c in json.loads(r["curve"])]) for r in sel]
+        summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(sel),
+                     "return": mean_std((r["final_return"] for r in sel), digits=1),
+                     "curve_mean_return": mean_std(auc, digits=1),
+                     "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
     write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds",
                   notes="return: the last evaluation; curve_mean_return: the mean over all evaluations of the run "
                         "(area under the learning curve), then mean ± std over seeds.")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
+from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, rank, stamp, write_results
 
 VARIANTS: dict[str, dict] = {
     "tcwm": {},
@@ -90,25 +90,17 @@ def row_order(row: dict) -> tuple:
     """Table order: task (registry order), variant (VARIANTS order), seed."""
     from tcwm_gym.tasks import TASKS
 
-    tasks, variants = list(TASKS), list(VARIANTS)
-    return (tasks.index(row["task"]) if row["task"] in tasks else len(tasks),
-            variants.index(row["variant"]) if row["variant"] in variants else len(variants), row["seed"])
+    return rank(row["task"], list(TASKS)), rank(row["variant"], list(VARIANTS)), row["seed"]
 
 
 def summarise(rows: list[dict]) -> list[dict]:
     """Mean ± std over seeds per (task, variant)."""
     keys = [k for k in rows[0] if k.startswith(("nmse", "state_r2", "probe_r2", "effective_rank", "train_s"))]
     out = []
-    for task in dict.fromkeys(r["task"] for r in rows):
-        for variant in dict.fromkeys(r["variant"] for r in rows):
-            sel = [r for r in rows if r["task"] == task and r["variant"] == variant]
-            if not sel:
-                continue
-            row = {"task": task, "variant": variant, "seeds": len(sel), "params": sel[0]["params"]}
-            for k in keys:
-                vals = np.array([r.get(k, np.nan) for r in sel], dtype=float)
-                row[k] = f"{np.nanmean(vals):.3f} ± {np.nanstd(vals):.3f}" if np.isfinite(vals).any() else "nan"
-            out.append(row)
+    for (task, variant), sel in group_rows(rows, "task", "variant").items():
+        row = {"task": task, "variant": variant, "seeds": len(sel), "params": sel[0]["params"]}
+        row.update({k: mean_std((r.get(k, np.nan) for r in sel), digits=3) for k in keys})
+        out.append(row)
     return out
 
 

@@ -33,3 +33,12 @@ def test_kept_rows_accumulate_across_runs(tmp_path, monkeypatch):
     rows = common.kept_rows("bench", order=lambda r: -r["seed"])
     assert [r["task"] for r in rows] == ["b", "a"]
     assert not list((tmp_path / "bench_runs").glob("*.tmp"))
+
+
+def test_grouping_and_mean_std_helpers():
+    rows = [{"a": 1, "b": "x"}, {"a": 2, "b": "y"}, {"a": 1, "b": "x"}]
+    groups = common.group_rows(rows, "a", "b")
+    assert list(groups) == [(1, "x"), (2, "y")] and len(groups[(1, "x")]) == 2
+    assert common.mean_std([1.0, 3.0, float("nan")]) == "2.00 ± 1.00"
+    assert common.mean_std([float("nan")]) == "nan" and common.mean_std([2.0], digits=1) == "2.0 ± 0.0"
+    assert common.rank("b", ["a", "b"]) == 1 and common.rank("z", ["a", "b"]) == 2
