@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import platform
-import subprocess
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 from tcwm_gym.atomic import atomic_path, write_text_atomic
+from tcwm_gym.provenance import git_commit as commit, load_average, machine
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -19,46 +17,12 @@ __all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_t
            "group_rows", "mean_std", "rank"]
 
 
-def machine() -> str:
-    """A short description of this machine: CPU model, cores, accelerator."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    gpu = "no GPU"
-    try:
-        import torch
-
-        if torch.cuda.is_available():
-            gpu = torch.cuda.get_device_name(0)
-    except ImportError:
-        pass
-    return f"{cpu} x{os.cpu_count()} cores, {gpu}"
-
-
-def commit() -> str:
-    """The short git commit of the working tree, with '+dirty' when it has changes."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True).stdout.strip()
-        return sha + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def stamp(seed: int | None, **settings: Any) -> dict[str, Any]:
     """Columns every benchmark row carries: machine, 1-min load average, seed, commit, settings.
 
     The load average is recorded because other processes on a 2-core machine change timings.
     """
-    return {"machine": machine(), "load1": round(os.getloadavg()[0], 2), "seed": seed, "commit": commit(),
+    return {"machine": machine(), "load1": load_average(), "seed": seed, "commit": commit(),
             "settings": " ".join(f"{k}={v}" for k, v in settings.items())}
 
 

@@ -27,10 +27,12 @@ class DefaultRecipe:
     """Accepted episodes collected."""
     max_steps: int | None = None
     """Episode length (None: the task's own)."""
-    epochs: int = 8
-    """Training epochs."""
-    steps_per_epoch: int = 100
-    """Optimiser steps per epoch."""
+    steps: int = 3000
+    """Optimiser steps (always reached; the LR schedule spans them)."""
+    lr: float = 5e-4
+    """Peak AdamW learning rate."""
+    batch_size: int = 64
+    """Windows per batch."""
     frameskip: int = 5
     """Env steps per model step."""
     workers: int = 1
@@ -41,7 +43,7 @@ class DefaultRecipe:
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
 # scripted manipulation demos end at success (Lift ~35 steps), so those use frameskip 2.
 RECIPES: dict[str, DefaultRecipe] = {
-    "pointmaze": DefaultRecipe(episodes=60, max_steps=100, epochs=12),
+    "pointmaze": DefaultRecipe(episodes=60, max_steps=100),
     "wall": DefaultRecipe(episodes=60, max_steps=100),
     "pusht": DefaultRecipe(episodes=40, max_steps=150),
     "reacher": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
@@ -90,8 +92,8 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
     run = Path(work_dir) / task / "run"
     if not (run / "best.safetensors").exists() or not (run / "best.json").exists():
-        cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, epochs=recipe.epochs,
-                          steps_per_epoch=recipe.steps_per_epoch, resume=(run / "train_state.pt").exists())
+        cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
+                          batch_size=recipe.batch_size, threads=1, resume=(run / "train_state.pt").exists())
         train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
     metrics = evaluate(run / "best.safetensors", data, out_dir=run / "eval", progress=progress)
     weights, head = read_checkpoint(run / "best.safetensors")

@@ -106,7 +106,7 @@ def build_wall_checkpoint(root, vis_steps: int = 0):
     root = Path(root)
     ds = write_dot_dataset(root / "dots.h5", episodes=5, length=24, size=16)
     cache = embed_dataset(ds, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
-    cfg = TrainConfig(dataset=str(ds), cache=str(cache), out=str(root / "run"), epochs=1, steps_per_epoch=4,
+    cfg = TrainConfig(dataset=str(ds), cache=str(cache), out=str(root / "run"), steps=4,
                       batch_size=8, val_batches=1, vis_steps=vis_steps)
     train(cfg, TINY_MODEL, progress=False)
     return root / "run" / "best.safetensors", Path(ds)

@@ -22,8 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run collect -> embed -> train -> eval -> wrap -> act, small")
     p.add_argument("--out", default="demo_run", help="folder for every artefact")
     p.add_argument("--episodes", type=int, default=60, help="episodes collected")
-    p.add_argument("--epochs", type=int, default=6, help="training epochs")
-    p.add_argument("--steps-per-epoch", type=int, default=60, help="optimiser steps per epoch")
+    p.add_argument("--steps", type=int, default=2000, help="optimiser steps of the world model")
     p.add_argument("--plan-episodes", type=int, default=6, help="goal-reaching episodes per agent")
     p.add_argument("--seed", type=int, default=0, help="seed")
     p.set_defaults(func=cmd_demo)
@@ -87,8 +86,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     run = out / "run"
     if not (run / "best.safetensors").exists():
         console.rule("3/6 train: TC-WM, cpu profile")
-        train(TrainConfig(dataset=str(data), out=str(run), seed=args.seed, epochs=args.epochs,
-                          steps_per_epoch=args.steps_per_epoch, vis_steps=200, threads=1,
+        train(TrainConfig(dataset=str(data), out=str(run), seed=args.seed, steps=args.steps,
+                          val_every=max(1, min(250, args.steps)), vis_steps=200, threads=1,
                           resume=(run / "train_state.pt").exists()))
     ckpt = run / "best.safetensors"
     times["train"] = time.time() - t

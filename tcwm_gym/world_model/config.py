@@ -73,8 +73,10 @@ class ModelConfig:
     """Weight of the embedding-reconstruction loss L_rec."""
     lambda_sdyn: float = 1.0
     """Weight of the proprio-prediction loss L^s_dyn."""
-    l1_g: float = 1e-3
-    """L1 penalty on the weights of g_phi (selects z^s by sparsity), added inside L_align."""
+    zs_select: Literal["group", "l1", "slice"] = "group"
+    """How z^s is chosen: group (L2,1 column penalty on W_g by a proximal step), l1 (elementwise, in the loss), slice (first d_s dims)."""
+    l1_g: float = 5.0
+    """Sparsity strength on g_phi: the L2,1 weight (group, per unit LR) or the L1 weight (l1, added inside L_align)."""
     use_rec: bool = True
     """Train the embedding decoder L_rec (off = 'w/o L_rec' ablation; tcwm only)."""
     use_align: bool = True
@@ -100,6 +102,8 @@ class ModelConfig:
                 raise ValueError(f"pred_dim={self.pred_dim!r} must be a positive int or None")
             if self.pred_dim % self.pred_heads:
                 raise ValueError(f"pred_dim={self.pred_dim} must be divisible by pred_heads={self.pred_heads}")
+        if self.zs_select not in ("group", "l1", "slice"):
+            raise ValueError(f"zs_select={self.zs_select!r} is unknown; use 'group', 'l1' or 'slice'")
         if self.d_s > self.d_z:
             raise ValueError(f"d_s={self.d_s} must be <= d_z={self.d_z}")
         if not 0.0 <= self.dropout < 1.0:

@@ -110,7 +110,7 @@ def training_curves(path: Path, log_csv: Path) -> Path | None:
         return None
     with log_csv.open(newline="") as fh:
         rows = list(csv.DictReader(fh))
-    skip = {"split", "epoch", "step"}
+    skip = {"split", "epoch", "passes", "step", "minutes", "lr"}
     terms = [k for k in (rows[0].keys() if rows else []) if k not in skip
              and any(_num(r.get(k)) is not None for r in rows)]
     if not terms:

@@ -2,7 +2,7 @@
 
 * :class:`LatentProjector` — the latent encoder ``q``: per patch ``x -> z``.
 * :class:`EmbeddingDecoder` — ``f_dec``: per patch linear ``z -> x_hat`` (regulariser L_rec).
-* :class:`AlignmentHeads` — ``g_phi`` (linear, L1-sparse) and ``h_psi`` (MLP) of L_align.
+* :class:`AlignmentHeads` — ``g_phi`` (linear, column-sparse) and ``h_psi`` (MLP) of L_align.
 * :class:`ProprioHead` / :class:`PolicyHead` — ``f^p_eta`` and MuZero's ``f^pi``, pooled over patches.
 * :class:`VisualDecoder` — token grid -> RGB image, for visualisation only.
 
@@ -88,25 +88,57 @@ class EmbeddingDecoder(nn.Module):
 
 
 class AlignmentHeads(nn.Module):
-    """``g_phi`` (linear ``d_z -> d_s``, L1-penalised) and ``h_psi`` (MLP ``proprio_dim -> d_s``).
+    """``g_phi`` (linear ``d_z -> d_s``, column-sparse) and ``h_psi`` (MLP ``proprio_dim -> d_s``).
 
-    The L1 penalty drives whole columns of ``g_phi``'s weight to zero, so the latent
-    dimensions whose column norm stays large form the task-centric block ``z^s``
-    (:meth:`relevance`); ``d_s`` is only an upper bound on its width.
+    The latent dims whose column of ``W_g`` survives the sparsity form the task-centric block
+    ``z^s`` (:meth:`relevance`); ``d_s`` is only an upper bound on its width. ``select``:
+
+    * ``"group"``: an L2,1 penalty ``lam * sum_j ||W_g[:, j]||_2`` applied by a proximal step
+      after every optimiser step (:meth:`prox_step`), which sets whole columns exactly to zero.
+    * ``"l1"``: an elementwise L1 penalty added to the loss (rarely zeroes a whole column).
+    * ``"slice"``: ``g_phi`` reads only the first ``d_s`` dims (the official code's fixed split).
     """
 
-    def __init__(self, d_z: int, d_s: int, proprio_dim: int, hidden: int = 128) -> None:
+    def __init__(self, d_z: int, d_s: int, proprio_dim: int, hidden: int = 128, select: str = "group") -> None:
         super().__init__()
-        self.g = nn.Linear(d_z, d_s)
+        if select not in ("group", "l1", "slice"):
+            raise ValueError(f"z^s selection {select!r} is unknown; use 'group', 'l1' or 'slice'")
+        self.select, self.d_z, self.d_s = select, d_z, d_s
+        self.g = nn.Linear(d_s if select == "slice" else d_z, d_s)
         self.h = _mlp(proprio_dim, d_s, hidden)
 
+    def project(self, z: Tensor) -> Tensor:
+        """``g_phi(z)``: ``(..., d_z) -> (..., d_s)``."""
+        return self.g(z[..., : self.d_s] if self.select == "slice" else z)
+
     def l1_penalty(self) -> Tensor:
-        """``||W_g||_1``: sum of absolute weights of ``g_phi`` (bias excluded)."""
-        return self.g.weight.abs().sum()
+        """The sparsity penalty's value: ``||W_g||_1`` (l1), ``sum_j ||W_g[:, j]||_2`` (group), 0 (slice)."""
+        w = self.g.weight
+        if self.select == "l1":
+            return w.abs().sum()
+        if self.select == "group":
+            return w.norm(dim=0).sum()
+        return w.new_zeros(())
+
+    @torch.no_grad()
+    def prox_step(self, step_size: float) -> None:
+        """Group soft-threshold of the columns of ``W_g`` (``select="group"`` only; no-op otherwise).
+
+        ``W[:, j] <- W[:, j] * max(0, 1 - step_size / ||W[:, j]||)``: the proximal operator of
+        ``step_size * sum_j ||W[:, j]||``, so a column the alignment does not keep pulling on goes to 0.
+        """
+        if self.select != "group" or step_size <= 0:
+            return
+        w = self.g.weight
+        norms = w.norm(dim=0, keepdim=True)
+        w.mul_((1 - step_size / norms.clamp_min(1e-12)).clamp_min(0.0))
 
     def relevance(self) -> Tensor:
-        """Column norms of ``W_g``, shape ``(d_z,)``: how much each latent dim feeds ``g_phi``."""
-        return self.g.weight.detach().norm(dim=0)
+        """Column norms of ``W_g`` over all ``d_z`` latent dims: how much each feeds ``g_phi``."""
+        norms = self.g.weight.detach().norm(dim=0)
+        if self.select == "slice":
+            return torch.cat([norms, norms.new_zeros(self.d_z - self.d_s)])
+        return norms
 
 
 class PooledHead(nn.Module):

@@ -82,7 +82,8 @@ class WorldModel(nn.Module):
 
         tcwm = cfg.method == "tcwm"
         self.proprio_head = ProprioHead(width, self.proprio_dim) if tcwm and cfg.use_sdyn else None
-        self.align_heads = AlignmentHeads(cfg.d_z, cfg.d_s, self.proprio_dim) if tcwm and cfg.use_align else None
+        self.align_heads = (AlignmentHeads(cfg.d_z, cfg.d_s, self.proprio_dim, select=cfg.zs_select)
+                            if tcwm and cfg.use_align else None)
         self.decoder = EmbeddingDecoder(cfg.d_z, self.token_dim, cfg.proprio_emb_dim) if tcwm and cfg.use_rec else None
         self.policy_head = PolicyHead(cfg.d_z, self.action_input_dim) if cfg.method == "muzero" else None
 
@@ -247,8 +248,18 @@ class WorldModel(nn.Module):
         """Visual part of ``x_hat``: ``(..., N, d) -> (..., N, D)`` (input of the visual decoder)."""
         return self.decode_joint(z)[..., : self.token_dim]
 
+    @torch.no_grad()
+    def sparsity_step(self, lr: float) -> None:
+        """Proximal step of the group sparsity on ``g_phi`` after an optimiser step with learning rate ``lr``.
+
+        The step size is ``lr * lambda_align * l1_g``: the penalty sits inside ``lambda_align * L_align``.
+        A no-op without an alignment head or with ``zs_select`` other than ``"group"``.
+        """
+        if self.align_heads is not None:
+            self.align_heads.prox_step(lr * self.cfg.lambda_align * self.cfg.l1_g)
+
     def task_relevance(self) -> Tensor:
-        """Column norms of ``g_phi``'s L1-sparse weight, ``(d_z,)``: relevance of each latent dim to ``s^p``."""
+        """Column norms of ``g_phi``'s sparse weight, ``(d_z,)``: relevance of each latent dim to ``s^p``."""
         if self.align_heads is None:
             raise ValueError(
                 f"no alignment head to select z^s from "
@@ -264,8 +275,15 @@ class WorldModel(nn.Module):
         return rel > threshold * rel.max()
 
     def task_dims(self, threshold: float = 0.1) -> Tensor:
-        """Sorted indices (int64) of the ``z^s`` dims: relevance above ``threshold * max``."""
-        return torch.nonzero(self.task_mask(threshold)).flatten()
+        """Sorted indices (int64) of the ``z^s`` dims: relevance above ``threshold * max``, at most ``d_s``.
+
+        ``d_s`` is the upper bound of the paper: when more columns survive, the ``d_s`` largest are kept.
+        """
+        rel = self.task_relevance()
+        keep = torch.nonzero(self.task_mask(threshold)).flatten()
+        if len(keep) > self.cfg.d_s:
+            keep = keep[rel[keep].argsort(descending=True)[: self.cfg.d_s]]
+        return keep.sort().values
 
     # ------------------------------------------------------------------ losses
     def _unpack(self, batch: Mapping[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
@@ -318,11 +336,13 @@ class WorldModel(nn.Module):
             total = total + cfg.lambda_sdyn * terms["s_dyn"]
         if self.align_heads is not None:
             heads = self.align_heads
-            zs = heads.g(self.pooled(z).reshape(-1, z.shape[-1]))
+            zs = heads.project(self.pooled(z).reshape(-1, z.shape[-1]))
             sp = heads.h(proprio.to(z).reshape(-1, self.proprio_dim))
             terms["align_nce"] = info_nce(zs, sp, cfg.tau)
             terms["l1_g"] = cfg.l1_g * heads.l1_penalty()
-            terms["align"] = terms["align_nce"] + terms["l1_g"]
+            # The group penalty acts through the proximal step (sparsity_step), not the gradient.
+            sparse = terms["l1_g"] if cfg.zs_select == "l1" else terms["l1_g"].detach()
+            terms["align"] = terms["align_nce"] + sparse
             total = total + cfg.lambda_align * terms["align"]
         if self.decoder is not None:
             # Target detached: the frozen tokens carry no gradient anyway, and a live W_p s^p target

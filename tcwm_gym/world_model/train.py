@@ -1,15 +1,21 @@
 """``tcwm train``: fit a world model on cached embeddings, with resume and validation.
 
+The budget is a number of optimiser steps (``--steps``): the trainer makes as many passes
+over the training windows as it takes, and the learning-rate schedule (linear warm-up, then
+cosine) spans exactly that budget. ``--max-minutes`` is only a safety stop; a run it cuts
+says so in the log and in the checkpoint header (``train.schedule_cut``).
+
 The run directory holds::
 
     config.json          the full training + model config
     log.csv              one row per logged step (every loss term) and per validation
-    last.safetensors     checkpoint after every epoch (atomic)
+    last.safetensors     checkpoint after every validation (atomic)
     best.safetensors     checkpoint with the lowest validation loss
-    train_state.pt       optimiser, schedule position and RNG states for --resume
+    train_state.pt       optimiser, step and RNG states for --resume
 
-Batches of epoch ``e`` are shuffled by an RNG seeded with ``(seed, e)``, so a resumed run
-visits exactly the batches an uninterrupted one would.
+The batches of pass ``p`` are shuffled by an RNG seeded with ``(seed, p)`` and the pass and
+position are derived from the step, so a resumed run visits exactly the batches an
+uninterrupted one would.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from tcwm_gym.world_model.config import ModelConfig, get_profile
 from tcwm_gym.world_model.model import WorldModel
 from tcwm_gym.world_model.windows import Normalizer, WindowSampler, load_episodes
 from tcwm_gym.atomic import atomic_path
+from tcwm_gym.provenance import provenance
 
 __all__ = ["TrainConfig", "Trainer", "train"]
 
@@ -59,10 +66,12 @@ class TrainConfig:
     """Run directory (default: runs/<task>-<method>-s<seed>)."""
     seed: int = 0
     """Seed of the split, initialisation and batch order."""
-    epochs: int = 10
-    """Training epochs."""
-    steps_per_epoch: int | None = 200
-    """Cap on optimiser steps per epoch (None: one pass over all windows)."""
+    steps: int = 3000
+    """Optimiser steps (as many passes over the windows as needed); the LR schedule spans exactly this."""
+    val_every: int = 250
+    """Validate, log held-out NMSE and checkpoint every this many steps (and at the last step)."""
+    warmup: float = 0.05
+    """Fraction of --steps spent in the linear LR warm-up before the cosine decay."""
     batch_size: int = 64
     """Windows per batch."""
     lr: float = 5e-4
@@ -74,11 +83,11 @@ class TrainConfig:
     val_fraction: float = 0.15
     """Fraction of episodes held out for validation."""
     val_batches: int = 20
-    """Validation batches per epoch."""
+    """Validation batches per validation."""
     log_every: int = 20
     """Log the loss terms every this many steps."""
     max_minutes: float | None = None
-    """Stop (after the current epoch's checkpoint) when this wall time is exceeded."""
+    """Safety stop: end (after a checkpoint) past this wall time; the header then records schedule_cut."""
     threads: int | None = None
     """torch CPU threads (default: torch's own choice)."""
     device: str = "auto"
@@ -87,6 +96,16 @@ class TrainConfig:
     """Continue the run in --out from its last checkpoint."""
     vis_steps: int = 300
     """Steps of the visualisation-only pixel decoder trained after the model (0: none)."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "val_every", "batch_size", "val_batches", "log_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}={v!r} must be a positive int")
+        if not 0.0 <= self.warmup < 1.0:
+            raise ValueError(f"warmup={self.warmup} must be in [0, 1)")
+        if not 0.0 < self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction={self.val_fraction} must be in (0, 1)")
 
 
 def _device(name: str) -> torch.device:
@@ -134,15 +153,23 @@ class Trainer:
             self.loss_fn = DistributedDataParallel(self.loss_fn, device_ids=ids)
         params = [p for p in self.model.parameters() if p.requires_grad]
         self.opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-        per_epoch = (len(self.train_windows) // cfg.batch_size) // self.dist.world_size or 1
-        self.steps_per_epoch = min(per_epoch, cfg.steps_per_epoch or per_epoch)
-        self.total_steps = self.steps_per_epoch * cfg.epochs
-        self.epoch, self.step, self.best_val = 0, 0, math.inf
+        # Batches of one pass over the training windows on this rank.
+        self.per_pass = (len(self.train_windows) // cfg.batch_size) // self.dist.world_size or 1
+        self.total_steps = cfg.steps
+        self.step, self.best_val = 0, math.inf
+        self.minutes = 0.0  # training wall time, summed over resumed segments
+        self.schedule_cut = False
         self.history: list[dict[str, Any]] = []
 
     # -- schedule --------------------------------------------------------------
+    @property
+    def passes(self) -> float:
+        """Passes over the training windows done so far."""
+        return self.step / self.per_pass
+
     def lr_at(self, step: int) -> float:
-        warm = max(1, self.total_steps // 20)
+        """Linear warm-up over ``warmup * steps``, then cosine decay to 0 at exactly ``steps``."""
+        warm = max(1, round(self.total_steps * self.cfg.warmup))
         if step < warm:
             return self.cfg.lr * (step + 1) / warm
         frac = (step - warm) / max(1, self.total_steps - warm)
@@ -163,11 +190,21 @@ class Trainer:
             "action_norm": self.action_norm.to_dict(),
             "image_size": int(self.ds.image_shape[0]),
             "task_dims": self.model.task_dims().tolist() if self.mcfg.method == "tcwm" and self.mcfg.use_align else [],
-            "train": {**dataclasses.asdict(self.cfg), "epoch": self.epoch, "step": self.step,
+            "train": {**dataclasses.asdict(self.cfg), "step": self.step, "passes": round(self.passes, 3),
+                      "schedule_cut": self.schedule_cut, "minutes": round(self.minutes, 2),
+                      **provenance(), "dataset_size": self.dataset_size(),
                       "train_episodes": self.train_idx.tolist(), "val_episodes": self.val_idx.tolist(),
                       "dataset_meta": {k: self.ds.meta.get(k) for k in ("task", "policy", "seed", "version")}},
             "metrics": metrics or {},
         }
+
+    def dataset_size(self) -> dict[str, int]:
+        """Episodes, frames and windows of the training and validation splits."""
+        lengths = self.ds.lengths
+        return {"episodes": int(len(self.ds)), "frames": int(lengths.sum()),
+                "train_episodes": int(len(self.train_idx)), "val_episodes": int(len(self.val_idx)),
+                "train_frames": int(lengths[self.train_idx].sum()), "val_frames": int(lengths[self.val_idx].sum()),
+                "train_windows": int(len(self.train_windows)), "val_windows": int(len(self.val_windows))}
 
     # -- persistence -------------------------------------------------------------
     def save(self, val: dict[str, float]) -> None:
@@ -178,7 +215,8 @@ class Trainer:
         if val["total"] < self.best_val:
             self.best_val = val["total"]
             save_checkpoint(self.out / "best.safetensors", self.model.state_dict(), head)
-        state = {"epoch": self.epoch, "step": self.step, "best_val": self.best_val, "opt": self.opt.state_dict(),
+        state = {"step": self.step, "best_val": self.best_val, "opt": self.opt.state_dict(),
+                 "minutes": self.minutes, "schedule_cut": self.schedule_cut,
                  "torch_rng": torch.get_rng_state(), "history": self.history}
         with atomic_path(self.out / "train_state.pt") as tmp:
             torch.save(state, tmp)
@@ -193,10 +231,11 @@ class Trainer:
         self.model.load_state_dict(weights)
         st = torch.load(state_path, weights_only=False)
         self.opt.load_state_dict(st["opt"])
-        self.epoch, self.step, self.best_val = st["epoch"], st["step"], st["best_val"]
+        self.step, self.best_val = st["step"], st["best_val"]
+        self.minutes = st.get("minutes", 0.0)
         self.history = st["history"]
         torch.set_rng_state(st["torch_rng"])
-        log.info("resumed %s at epoch %d, step %d", self.out, self.epoch, self.step)
+        log.info("resumed %s at step %d of %d", self.out, self.step, self.total_steps)
 
     # -- loops -------------------------------------------------------------------
     def _to(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -213,29 +252,53 @@ class Trainer:
             stop = bool(flag.item())
         return stop
 
-    def _rank_batches(self, rng: np.random.Generator):
-        """This rank's share of the epoch's seeded batch order (all batches on 1 process)."""
-        for j, batch in enumerate(self.train_windows.batches(self.cfg.batch_size, rng)):
-            if j % self.dist.world_size == self.dist.rank:
+    def _rank_batches(self, rng: np.random.Generator, skip: int = 0):
+        """This rank's share of a pass's seeded batch order, after its first ``skip`` batches."""
+        world = self.dist.world_size
+        batches = self.train_windows.batches(self.cfg.batch_size, rng, start=skip * world)
+        for j, batch in enumerate(batches):
+            if j % world == self.dist.rank:
                 yield batch
 
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
+        """Mean loss terms on fixed validation batches, plus ``nmse_h1``.
+
+        ``nmse_h1`` is the held-out one-step latent error with a full history (the last frame of
+        each window predicted from the ``num_hist`` before it) over the per-(patch, channel)
+        variance of the encoded latents: the quantity ``tcwm eval`` reports as ``latent_nmse_h1``.
+        """
         self.model.eval()
-        rng = np.random.default_rng([self.cfg.seed, 10_000])  # the same val batches every epoch
+        rng = np.random.default_rng([self.cfg.seed, 10_000])  # the same val batches every time
         sums: dict[str, float] = {}
-        n = 0
+        n, frames, sse, count = 0, 0, 0.0, 0
+        z_sum = z_sq = None
         for i, batch in enumerate(self.val_windows.batches(self.cfg.batch_size, rng, drop_last=False)):
             if i >= self.cfg.val_batches:
                 break
-            _, terms = self.model.loss(self._to(batch))
+            batch = self._to(batch)
+            _, terms = self.model.loss(batch)
             for k, v in terms.items():
                 sums[k] = sums.get(k, 0.0) + float(v)
             n += 1
+            z = self.model.encode(batch["tokens"], batch["proprio"])
+            t = z.shape[1]
+            pred = self.model.predict(z[:, :-1], batch["actions"][:, : t - 1])
+            sse += float(((pred - z[:, -1]).double() ** 2).sum())
+            count += pred.numel()
+            flat = z.flatten(0, 1).double()
+            z_sum = flat.sum(0) if z_sum is None else z_sum + flat.sum(0)
+            z_sq = (flat ** 2).sum(0) if z_sq is None else z_sq + (flat ** 2).sum(0)
+            frames += flat.shape[0]
         self.model.train()
-        return {k: v / max(1, n) for k, v in sums.items()}
+        out = {k: v / max(1, n) for k, v in sums.items()}
+        if z_sum is not None and frames > 1:
+            var = float((z_sq / frames - (z_sum / frames) ** 2).clamp_min(0).mean())
+            out["nmse_h1"] = sse / count / var if var > 0 else float("nan")
+        return out
 
     def fit(self, progress: bool = True) -> dict[str, Any]:
+        """Run (or continue) the optimiser to ``cfg.steps``, validating every ``cfg.val_every`` steps."""
         cfg = self.cfg
         log_path = self.out / ("log.csv" if self.main else f"log.rank{self.dist.rank}.csv")
         if self.main:
@@ -244,53 +307,68 @@ class Trainer:
         new_log = not log_path.exists() or self.step == 0
         fh = log_path.open("w" if new_log else "a", newline="")
         writer: csv.DictWriter | None = None
-        t_start = time.time()
+        t_start, minutes0 = time.time(), self.minutes
         self.model.train()
         bar = tqdm(total=self.total_steps, initial=self.step, desc=f"train {self.mcfg.method}",
                    disable=not (progress and self.main))
         val: dict[str, float] = {}
+        stop = False
         try:
-            while self.epoch < cfg.epochs:
-                rng = np.random.default_rng([cfg.seed, self.epoch])
-                for i, batch in enumerate(self._rank_batches(rng)):
-                    if i >= self.steps_per_epoch:
+            while self.step < self.total_steps and not stop:
+                # Pass and position follow from the step alone, which makes --resume exact.
+                p, offset = divmod(self.step, self.per_pass)
+                rng = np.random.default_rng([cfg.seed, p])
+                for j, batch in enumerate(self._rank_batches(rng, skip=offset)):
+                    if offset + j >= self.per_pass or self.step >= self.total_steps:
                         break
-                    for g in self.opt.param_groups:
-                        g["lr"] = self.lr_at(self.step)
-                    total, terms = self.loss_fn(self._to(batch))
-                    self.opt.zero_grad(set_to_none=True)
-                    total.backward()
-                    torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
-                    self.opt.step()
-                    self.step += 1
+                    terms = self._optimise(batch)
                     bar.update(1)
+                    self.minutes = minutes0 + (time.time() - t_start) / 60
                     if self.step % cfg.log_every == 0:
-                        row = {"split": "train", "epoch": self.epoch, "step": self.step,
-                               **{k: float(v) for k, v in terms.items()}}
-                        bar.set_postfix({k: f"{float(v):.3g}" for k, v in terms.items()})
+                        row = {"split": "train", "passes": round(self.passes, 3), "step": self.step,
+                               "minutes": round(self.minutes, 3), "lr": self.lr_at(self.step - 1), **terms}
+                        bar.set_postfix({k: f"{v:.3g}" for k, v in terms.items()})
                         writer = writer or _csv_writer(fh, row, header=new_log)
                         writer.writerow(row)
-                self.epoch += 1
-                val = self.validate()
-                row = {"split": "val", "epoch": self.epoch, "step": self.step, **val}
-                writer = writer or _csv_writer(fh, row, header=new_log)
-                writer.writerow(row)
-                fh.flush()
-                self.history.append(row)
-                self.save(val)
-                log.info("epoch %d: val %s", self.epoch, {k: round(v, 4) for k, v in val.items()})
-                if self._out_of_time(t_start):
-                    log.warning("stopping after %.1f min (--max-minutes); --resume continues", (time.time() - t_start) / 60)
-                    break
+                    if self.step % cfg.val_every == 0 or self.step == self.total_steps:
+                        val = self.validate()
+                        row = {"split": "val", "passes": round(self.passes, 3), "step": self.step,
+                               "minutes": round(self.minutes, 3), **val}
+                        writer = writer or _csv_writer(fh, row, header=new_log)
+                        writer.writerow(row)
+                        fh.flush()
+                        self.history.append(row)
+                        if self._out_of_time(t_start) and self.step < self.total_steps:
+                            self.schedule_cut = stop = True
+                            log.warning("--max-minutes: stopping at step %d of %d after %.1f min; the LR schedule "
+                                        "was cut (header train.schedule_cut); --resume continues",
+                                        self.step, self.total_steps, self.minutes)
+                        self.save(val)
+                        log.info("step %d: val %s", self.step, {k: round(v, 4) for k, v in val.items()})
+                        if stop:
+                            break
         finally:
             bar.close()
             fh.close()
-        return {"out": str(self.out), "epoch": self.epoch, "step": self.step, "val": val,
-                "best_val": self.best_val, "minutes": (time.time() - t_start) / 60,
-                "params": self.model.num_parameters()}
+        return {"out": str(self.out), "step": self.step, "steps": self.total_steps, "passes": self.passes,
+                "schedule_cut": self.schedule_cut, "val": val, "best_val": self.best_val,
+                "minutes": self.minutes, "params": self.model.num_parameters()}
+
+    def _optimise(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One optimiser step (with the scheduled LR and the proximal sparsity step); returns the terms."""
+        for g in self.opt.param_groups:
+            g["lr"] = self.lr_at(self.step)
+        total, terms = self.loss_fn(self._to(batch))
+        self.opt.zero_grad(set_to_none=True)
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
+        self.opt.step()
+        self.model.sparsity_step(self.lr_at(self.step))
+        self.step += 1
+        return {k: float(v) for k, v in terms.items()}
 
 
-_LOG_FIELDS = ["split", "epoch", "step", "total", "z_dyn", "s_dyn", "align", "rec", "l1", "bc"]
+_LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "total", "z_dyn", "s_dyn", "align", "rec", "l1", "bc"]
 
 
 def _csv_writer(fh: Any, row: dict[str, Any], header: bool) -> csv.DictWriter:
@@ -315,7 +393,7 @@ def train(cfg: TrainConfig, model_overrides: dict[str, Any] | None = None, progr
         trainer.load()
     summary = trainer.fit(progress=progress)
     summary["world_size"] = trainer.dist.world_size
-    if cfg.vis_steps > 0 and trainer.epoch >= cfg.epochs and trainer.main:
+    if cfg.vis_steps > 0 and trainer.step >= trainer.total_steps and trainer.main:
         from tcwm_gym.world_model.visual import train_visual_decoder
 
         ckpts = [trainer.out / n for n in ("last.safetensors", "best.safetensors") if (trainer.out / n).exists()]

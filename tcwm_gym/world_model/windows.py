@@ -122,8 +122,9 @@ class WindowSampler:
         return {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}
 
     def batches(self, batch_size: int, rng: np.random.Generator, shuffle: bool = True,
-                drop_last: bool = True) -> Iterator[dict[str, torch.Tensor]]:
+                drop_last: bool = True, start: int = 0) -> Iterator[dict[str, torch.Tensor]]:
+        """Collated batches of one pass in a seeded order, from batch ``start`` on (earlier ones are not built)."""
         order = rng.permutation(len(self.index)) if shuffle else np.arange(len(self.index))
         stop = len(order) - (len(order) % batch_size if drop_last and len(order) >= batch_size else 0)
-        for s in range(0, stop, batch_size):
+        for s in range(start * batch_size, stop, batch_size):
             yield self.collate(self.index[order[s : s + batch_size]])

@@ -133,7 +133,7 @@ def wm(tmp_path_factory):
     root = tmp_path_factory.mktemp("cem")
     path = write_dot_dataset(root / "dots.h5", episodes=5, length=24, size=16)
     cache = embed_dataset(path, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
-    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / "run"), epochs=1, steps_per_epoch=4,
+    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / "run"), steps=4,
                       batch_size=8, val_batches=1, vis_steps=0)
     train(cfg, SMALL, progress=False)
     return load_world_model(root / "run" / "best.safetensors")
@@ -209,12 +209,12 @@ def test_agent_plans_executes_and_warm_starts(wm, monkeypatch):
     agent.reset()
     seen = []
     real = agent.planner.optimize
-    monkeypatch.setattr(agent.planner, "optimize",
-                        lambda fn, shape, init_mean=None: (seen.append(init_mean), real(fn, shape, init_mean))[1])
+    monkeypatch.setattr(agent.planner, "optimize", lambda fn, shape, init_mean=None, stop=None: (
+        seen.append(init_mean), real(fn, shape, init_mean, stop))[1])
     chunk = agent.act(z0, zg)
-    first = agent._prev.clone()
+    first = agent._prev.clone()  # the mean in standardised units; the chunk is its raw, clipped image
     assert chunk.shape == (2, 4) and seen[0] is None
-    np.testing.assert_array_equal(chunk, first[:2].numpy())
+    np.testing.assert_allclose(chunk, agent.planner.scale.to_raw(first[:2]).numpy(), atol=1e-6)
     env = agent.env_actions(z0, zg)
     assert env.shape == (4, 2)  # execute 2 model steps x frameskip 2 env steps
     torch.testing.assert_close(seen[1], CEMPlanner.shift(first, 2))  # warm start: the plan shifted by 2

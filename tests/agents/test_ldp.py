@@ -38,7 +38,7 @@ def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("ldp")
     path = write_dot_dataset(root / "dots.h5", episodes=5, length=24, size=16)
     cache = embed_dataset(path, _enc(), progress=False)
-    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / "run"), epochs=1, steps_per_epoch=4,
+    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / "run"), steps=4,
                       batch_size=8, val_batches=1, vis_steps=0)
     train(cfg, SMALL, progress=False)
     wm = load_world_model(root / "run" / "best.safetensors")

@@ -20,7 +20,7 @@ SMALL = dict(num_hist=2, frameskip=2, d_z=16, d_s=4, pred_depth=1, pred_heads=2,
 @pytest.fixture
 def trained(dot_dataset, tmp_path):
     ds, cache = dot_dataset
-    cfg = TrainConfig(dataset=str(ds), cache=str(cache), out=str(tmp_path / "run"), epochs=1, steps_per_epoch=4,
+    cfg = TrainConfig(dataset=str(ds), cache=str(cache), out=str(tmp_path / "run"), steps=4,
                       batch_size=8, val_batches=1, vis_steps=20)
     train(cfg, SMALL, progress=False)
     return tmp_path / "run" / "best.safetensors", ds

@@ -15,7 +15,7 @@ def test_torchrun_two_process_gloo(dot_dataset, tmp_path):
     out = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "tcwm_gym.cli", "train", str(ds), "--cache", str(cache), "--out", str(out),
-           "--epochs", "2", "--batch-size", "8", "--steps-per-epoch", "3", "--val-batches", "1",
+           "--steps", "6", "--val-every", "3", "--batch-size", "8", "--val-batches", "1",
            "--vis-steps", "0", "--num-hist", "2", "--frameskip", "2", "--d-z", "16", "--d-s", "4",
            "--pred-depth", "1", "--pred-heads", "2", "--pred-mlp-dim", "32", "--no-progress"]
     env = dict(os.environ, OMP_NUM_THREADS="1")

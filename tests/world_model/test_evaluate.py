@@ -32,8 +32,8 @@ def _data(root):
 
 
 def _train(root, path, cache, method="tcwm", vis_steps=20):
-    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / f"run-{method}"), epochs=1,
-                      steps_per_epoch=3, batch_size=8, val_batches=1, val_fraction=0.34, vis_steps=vis_steps,
+    cfg = TrainConfig(dataset=str(path), cache=str(cache), out=str(root / f"run-{method}"), steps=3,
+                      batch_size=8, val_batches=1, val_fraction=0.34, vis_steps=vis_steps,
                       log_every=1)
     train(cfg, {**SMALL, "method": method}, progress=False)
     return root / f"run-{method}" / "best.safetensors"

@@ -45,9 +45,12 @@ def test_embedding_decoder_shape():
 def test_alignment_heads():
     torch.manual_seed(0)
     heads = AlignmentHeads(d_z=8, d_s=3, proprio_dim=5)
-    assert heads.g(torch.zeros(4, 8)).shape == (4, 3)
+    assert heads.project(torch.zeros(4, 8)).shape == (4, 3)
     assert heads.h(torch.zeros(4, 5)).shape == (4, 3)
-    assert float(heads.l1_penalty().detach()) == pytest.approx(float(heads.g.weight.detach().abs().sum()))
+    w = heads.g.weight.detach()
+    assert float(heads.l1_penalty().detach()) == pytest.approx(float(w.norm(dim=0).sum()))
+    l1 = AlignmentHeads(d_z=8, d_s=3, proprio_dim=5, select="l1")
+    assert float(l1.l1_penalty().detach()) == pytest.approx(float(l1.g.weight.detach().abs().sum()))
     with torch.no_grad():
         heads.g.weight[:, 2] = 0.0
     rel = heads.relevance()
@@ -81,3 +84,33 @@ def test_visual_decoder_errors():
         VisualDecoder(8, num_tokens=12)
     with pytest.raises(ValueError, match="power of two"):
         VisualDecoder(8, num_tokens=16, image_size=96)
+
+
+def test_group_prox_step_is_the_column_soft_threshold():
+    torch.manual_seed(0)
+    heads = AlignmentHeads(d_z=6, d_s=2, proprio_dim=3)
+    with torch.no_grad():
+        heads.g.weight.copy_(torch.tensor([[3.0, 0.1, 0.0, 1.0, 0.0, 0.2], [4.0, 0.0, 0.0, 0.0, 0.5, 0.0]]))
+    heads.prox_step(0.5)
+    w = heads.g.weight.detach()
+    # Column norms 5, 0.1, 0, 1, 0.5, 0.2 shrink by 0.5: only columns 0 and 3 survive, direction kept.
+    torch.testing.assert_close(w[:, 0], torch.tensor([2.7, 3.6]))
+    torch.testing.assert_close(w[:, 3], torch.tensor([0.5, 0.0]))
+    assert (w[:, [1, 2, 4, 5]] == 0).all()
+    l1 = AlignmentHeads(d_z=6, d_s=2, proprio_dim=3, select="l1")
+    before = l1.g.weight.detach().clone()
+    l1.prox_step(0.5)
+    assert torch.equal(before, l1.g.weight.detach())
+
+
+def test_slice_selection_reads_only_the_first_d_s_dims():
+    torch.manual_seed(0)
+    heads = AlignmentHeads(d_z=8, d_s=3, proprio_dim=5, select="slice")
+    z = torch.randn(4, 8)
+    z2 = z.clone()
+    z2[:, 3:] = torch.randn(4, 5)
+    torch.testing.assert_close(heads.project(z), heads.project(z2))
+    rel = heads.relevance()
+    assert rel.shape == (8,) and (rel[:3] > 0).all() and (rel[3:] == 0).all()
+    with pytest.raises(ValueError, match="unknown"):
+        AlignmentHeads(d_z=8, d_s=3, proprio_dim=5, select="gate")

@@ -50,8 +50,24 @@ def test_total_is_weighted_sum():
     model = make(lambda_align=0.3, lambda_rec=0.7, lambda_sdyn=2.0, l1_g=1e-2)
     _, t = model.loss(make_batch())
     assert t["align"] == pytest.approx(t["align_nce"] + t["l1_g"], rel=1e-5)
-    assert t["l1_g"] == pytest.approx(1e-2 * float(model.align_heads.g.weight.detach().abs().sum()), rel=1e-5)
+    assert t["l1_g"] == pytest.approx(1e-2 * float(model.align_heads.g.weight.detach().norm(dim=0).sum()), rel=1e-5)
     assert t["total"] == pytest.approx(t["z_dyn"] + 2.0 * t["s_dyn"] + 0.3 * t["align"] + 0.7 * t["rec"], rel=1e-5)
+    l1 = make(zs_select="l1", l1_g=1e-2)
+    _, t = l1.loss(make_batch())
+    assert t["l1_g"] == pytest.approx(1e-2 * float(l1.align_heads.g.weight.detach().abs().sum()), rel=1e-5)
+
+
+def test_group_penalty_acts_by_the_prox_step_not_the_gradient():
+    model = make(l1_g=10.0)
+    w = model.align_heads.g.weight
+    terms = model.loss_terms(make_batch())
+    g_total = torch.autograd.grad(terms["total"], w, retain_graph=True)[0]
+    g_nce = torch.autograd.grad(model.cfg.lambda_align * terms["align_nce"], w)[0]
+    torch.testing.assert_close(g_total, g_nce)
+    before = model.align_heads.g.weight.detach().norm(dim=0)
+    model.sparsity_step(lr=1e-3)
+    after = model.align_heads.g.weight.detach().norm(dim=0)
+    torch.testing.assert_close(after, (before - 1e-3 * model.cfg.lambda_align * 10.0).clamp_min(0))
 
 
 def test_gradient_routing():
