@@ -87,11 +87,13 @@ def group_rows(rows: Iterable[dict[str, Any]], *keys: str) -> dict[tuple, list[d
 
 
 def mean_std(values: Iterable[Any], digits: int = 2) -> str:
-    """``"mean ± std"`` of the finite values (NaNs ignored), or ``"nan"`` when there are none."""
+    """``"mean ± std (n=k)"`` of the finite values: sample std (ddof 1); ``"nan"`` when there are none."""
     v = np.asarray(list(values), dtype=float)
-    if not np.isfinite(v).any():
+    v = v[np.isfinite(v)]
+    if not len(v):
         return "nan"
-    return f"{np.nanmean(v):.{digits}f} ± {np.nanstd(v):.{digits}f}"
+    std = float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+    return f"{v.mean():.{digits}f} ± {std:.{digits}f} (n={len(v)})"
 
 
 def rank(value: Any, order: Sequence[Any]) -> int:

@@ -2,12 +2,13 @@
 
 Usage::
 
-    python -m benchmarks.world_model [--tasks wall reacher lift] [--seeds 0 1] [--steps 600]
+    python -m benchmarks.world_model [--tasks wall reacher lift] [--seeds 0 1 2] [--steps 3000]
 
 For every (task, variant, seed) it trains one model on the same dataset and token cache
-with the same optimiser-step budget, evaluates it on the held-out episodes
-(``tcwm_gym.world_model.evaluate``) and writes one row. Finished runs are skipped when the
-script is re-run, so an interrupted benchmark resumes. Outputs:
+with the same optimiser-step budget (the recipe's learning rate and batch), evaluates it on
+the held-out episodes (``tcwm_gym.world_model.evaluate``) and writes one row with the steps
+actually done. Finished rows are kept per budget and skipped when the script is re-run, and
+an interrupted training resumes, so the benchmark can be stopped at any time. Outputs:
 ``benchmarks/results/world_model.{csv,md}`` (per run), ``world_model_summary.{csv,md}``
 (mean ± std over seeds) and ``world_model.png``.
 """
@@ -33,7 +34,11 @@ VARIANTS: dict[str, dict] = {
     "no_align": {"use_align": False},
     "no_sdyn": {"use_sdyn": False},
     "muzero": {"method": "muzero"},
+    "mlp": {"projector": "mlp"},
+    "ds8": {"d_s": 8},
+    "ds32": {"d_s": 32},
 }
+"""Variants: the method, the baselines and the paper's ablations (the cpu profile's d_s is 16)."""
 
 
 def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
@@ -52,18 +57,19 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     done = out / "bench.json"
     # Finished rows are also kept (small JSON) under results/, so a later run on another
     # machine continues the grid instead of recomputing it.
-    key = f"{task}-{variant}-s{seed}"
+    key = f"{task}-{variant}-s{seed}-n{args.steps}"
     if (row := kept_row("world_model", key)) is not None:
         return row
     if done.exists():
         return json.loads(done.read_text())
     t0 = time.time()
-    cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, epochs=args.epochs,
-                      steps_per_epoch=max(1, args.steps // args.epochs), threads=1, vis_steps=args.vis_steps,
-                      resume=(out / "train_state.pt").exists())
     from tcwm_gym.defaults import RECIPES
 
-    summary = train(cfg, {"frameskip": RECIPES[task].frameskip, **VARIANTS[variant]}, progress=False)
+    recipe = RECIPES[task]
+    cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, steps=args.steps,
+                      lr=recipe.lr, batch_size=recipe.batch_size, threads=1, vis_steps=args.vis_steps,
+                      resume=(out / "train_state.pt").exists())
+    summary = train(cfg, {"frameskip": recipe.frameskip, **VARIANTS[variant]}, progress=False)
     train_s = time.time() - t0
     m = evaluate(out / "best.safetensors", data, cache=cache, out_dir=out / "eval", horizons=10, progress=False,
                  seed=seed)
@@ -78,27 +84,33 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
            "state_r2_h10": at(10, r["state_r2"]["proprio"])}
     for g, v in m["probes"]["train_to_val"]["z"].items():
         row[f"probe_r2_{g}"] = float(v["r2"])
-    row.update(effective_rank=float(m["latent"]["effective_rank"]), train_s=train_s,
-               params=int(summary["params"]), steps=int(summary["step"]),
-               **stamp(seed, steps=args.steps, epochs=args.epochs, batch=64, profile="cpu", threads=1))
+    a4 = m["summary"]["a4_partial_alignment"]
+    row.update(effective_rank=float(m["latent"]["effective_rank"]), zs_dims=len(m["task_dims"]),
+               a4_zs_r2=a4["z_s_r2"], a4_zc_r2=a4["z_c_r2"], a4_zs_r2_per_dim=a4["z_s_r2_per_dim"],
+               a4_zc_r2_per_dim=a4["z_c_r2_per_dim"], train_s=train_s, params=int(summary["params"]),
+               budget=args.steps, steps=int(summary["step"]), schedule_cut=bool(summary["schedule_cut"]),
+               **stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
+                       threads=1))
     done.write_text(json.dumps(row))
     keep_row("world_model", key, row)
     return row
 
 
 def row_order(row: dict) -> tuple:
-    """Table order: task (registry order), variant (VARIANTS order), seed."""
+    """Table order: task (registry order), budget, variant (VARIANTS order), seed."""
     from tcwm_gym.tasks import TASKS
 
-    return rank(row["task"], list(TASKS)), rank(row["variant"], list(VARIANTS)), row["seed"]
+    return rank(row["task"], list(TASKS)), row["budget"], rank(row["variant"], list(VARIANTS)), row["seed"]
 
 
 def summarise(rows: list[dict]) -> list[dict]:
     """Mean ± std over seeds per (task, variant)."""
-    keys = [k for k in rows[0] if k.startswith(("nmse", "state_r2", "probe_r2", "effective_rank", "train_s"))]
+    keys = [k for k in rows[0] if k.startswith(("nmse", "state_r2", "probe_r2", "effective_rank", "zs_dims", "a4_",
+                                                 "train_s"))]
     out = []
-    for (task, variant), sel in group_rows(rows, "task", "variant").items():
-        row = {"task": task, "variant": variant, "seeds": len(sel), "params": sel[0]["params"]}
+    for (task, budget, variant), sel in group_rows(rows, "task", "budget", "variant").items():
+        row = {"task": task, "budget": budget, "variant": variant, "seeds": len(sel), "params": sel[0]["params"],
+               "max_load1": max(r.get("load1", float("nan")) for r in sel)}
         row.update({k: mean_std((r.get(k, np.nan) for r in sel), digits=3) for k in keys})
         out.append(row)
     return out
@@ -130,8 +142,7 @@ def main() -> None:
     p.add_argument("--tasks", nargs="+", default=["wall", "reacher", "lift"], help="one task per family")
     p.add_argument("--variants", nargs="+", default=[v for v in VARIANTS if v != "muzero"], help="methods / ablations")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds")
-    p.add_argument("--steps", type=int, default=250, help="optimiser steps per run (same for every variant)")
-    p.add_argument("--epochs", type=int, default=5, help="epochs the steps are spread over")
+    p.add_argument("--steps", type=int, default=3000, help="optimiser steps per run (same for every variant)")
     p.add_argument("--vis-steps", type=int, default=100, help="visual decoder steps (for SSIM)")
     p.add_argument("--work-dir", default="runs/bench-wm", help="benchmark runs (not committed)")
     p.add_argument("--data-dir", default="runs/defaults", help="datasets, shared with `tcwm build-default`")

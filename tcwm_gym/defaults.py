@@ -39,16 +39,19 @@ class DefaultRecipe:
     """Collection workers."""
 
 
-# Budgets sized for a 2-core CPU: each build takes minutes, not hours.
+# Sized for a 2-core CPU: each build trains 3 000 optimiser steps (~8-12 min at 1 thread on the
+# cpu profile) on enough episodes that the held-out error is not an over-fitting artefact.
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
-# scripted manipulation demos end at success (Lift ~35 steps), so those use frameskip 2.
+# DMC and robosuite use frameskip 2 (scripted manipulation demos end at success, Lift ~35 steps).
+# The peak learning rate 2e-3 reaches Wall's held-out NMSE 0.10 several times sooner than 5e-4
+# (benchmarks/results/train_speed.md).
 RECIPES: dict[str, DefaultRecipe] = {
-    "pointmaze": DefaultRecipe(episodes=60, max_steps=100),
-    "wall": DefaultRecipe(episodes=60, max_steps=100),
-    "pusht": DefaultRecipe(episodes=40, max_steps=150),
-    "reacher": DefaultRecipe(episodes=16, max_steps=250, frameskip=2),
-    "cheetah": DefaultRecipe(episodes=12, max_steps=250, frameskip=2),
-    "hopper": DefaultRecipe(episodes=12, max_steps=250, frameskip=2),
+    "pointmaze": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
+    "wall": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
+    "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3),
+    "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
+    "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
+    "hopper": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "lift": DefaultRecipe(episodes=60, frameskip=2),
     "can": DefaultRecipe(episodes=16, frameskip=2),
     "square": DefaultRecipe(episodes=16, frameskip=2),

@@ -39,7 +39,7 @@ from tcwm_gym.world_model.eval_rollout import FrameSet, ValidationPass, encode_e
 from tcwm_gym.world_model.probes import ALPHA, FOLDS, RidgeProbe, cv_probe, heldout_probe, r2_score, rmse
 from tcwm_gym.atomic import write_text_atomic
 
-__all__ = ["evaluate", "select_windows"]
+__all__ = ["evaluate", "select_windows", "partial_alignment"]
 
 log = logging.getLogger(__name__)
 
@@ -238,10 +238,35 @@ def _nanmean(x: np.ndarray | None) -> float:
     return float(x[np.isfinite(x)].mean()) if np.isfinite(x).any() else float("nan")
 
 
+def _at(values: list[float], h: int) -> float:
+    """Value at horizon ``h`` (1-based), NaN when the evaluation stopped short of it."""
+    return values[h - 1] if len(values) >= h else float("nan")
+
+
+def partial_alignment(cv: dict[str, dict[str, dict[str, float]]]) -> dict[str, float]:
+    """The paper's A4 check: R² of ``z^s -> s^p`` and of ``z^c -> s^p``, total and per latent dim.
+
+    ``cv`` is the ``cv5_by_episode`` probe table (ridge, alpha 1, 5 folds by episode). A real
+    task-centric split puts the proprio information in ``z^s`` with far fewer dims, so its
+    per-dim R² is well above ``z^c``'s (paper: 0.0093 vs 0.0035 with d_s = 64 of 256).
+    """
+    out: dict[str, float] = {}
+    for block in ("z_s", "z_c"):
+        s = cv.get(block, {}).get("proprio")
+        r2, dims = (s["r2"], s["dims"]) if s else (float("nan"), 0)
+        out[f"{block}_r2"], out[f"{block}_dims"] = r2, int(dims)
+        out[f"{block}_r2_per_dim"] = r2 / dims if dims else float("nan")
+    return out
+
+
 def _summary(m: dict[str, Any]) -> dict[str, Any]:
     r, p = m["rollout"], m["probes"]["train_to_val"]["z"]
-    return {"latent_nmse_h1": r["latent_nmse"][0], "latent_nmse_hK": r["latent_nmse"][-1],
-            "state_r2_proprio_h1": r["state_r2"]["proprio"][0], "state_r2_proprio_hK": r["state_r2"]["proprio"][-1],
+    return {"latent_nmse_h1": r["latent_nmse"][0], "latent_nmse_h5": _at(r["latent_nmse"], 5),
+            "latent_nmse_hK": r["latent_nmse"][-1],
+            "state_r2_proprio_h1": r["state_r2"]["proprio"][0],
+            "state_r2_proprio_h5": _at(r["state_r2"]["proprio"], 5),
+            "state_r2_proprio_hK": r["state_r2"]["proprio"][-1],
+            "a4_partial_alignment": partial_alignment(m["probes"]["cv5_by_episode"]),
             "probe_r2": {g: v["r2"] for g, v in p.items()}, "effective_rank": m["latent"]["effective_rank"],
             "collapsed_fraction": m["latent"]["collapsed_fraction"],
             "embedding_nmse": m["reconstruction"]["embedding_nmse"], "ssim_h1": r["ssim"][0], "ssim_hK": r["ssim"][-1],

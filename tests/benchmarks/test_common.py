@@ -39,6 +39,7 @@ def test_grouping_and_mean_std_helpers():
     rows = [{"a": 1, "b": "x"}, {"a": 2, "b": "y"}, {"a": 1, "b": "x"}]
     groups = common.group_rows(rows, "a", "b")
     assert list(groups) == [(1, "x"), (2, "y")] and len(groups[(1, "x")]) == 2
-    assert common.mean_std([1.0, 3.0, float("nan")]) == "2.00 ± 1.00"
-    assert common.mean_std([float("nan")]) == "nan" and common.mean_std([2.0], digits=1) == "2.0 ± 0.0"
+    # Sample std (ddof 1) and the count of finite values.
+    assert common.mean_std([1.0, 3.0, float("nan")]) == "2.00 ± 1.41 (n=2)"
+    assert common.mean_std([float("nan")]) == "nan" and common.mean_std([2.0], digits=1) == "2.0 ± nan (n=1)"
     assert common.rank("b", ["a", "b"]) == 1 and common.rank("z", ["a", "b"]) == 2

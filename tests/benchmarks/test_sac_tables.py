@@ -23,6 +23,7 @@ def test_summary_groups_by_task_budget_and_observation(tmp_path, monkeypatch):
     sac_latent._write(rows)
     summ = list(csv.DictReader((tmp_path / "sac_latent_summary.csv").open()))
     got = {(r["env_steps"], r["obs"]): (r["seeds"], r["return"], r["curve_mean_return"]) for r in summ}
-    assert got == {("100", "latent"): ("2", "20.0 ± 10.0", "15.0 ± 7.5"), ("100", "state"): ("1", "50.0 ± 0.0", "37.5 ± 0.0"),
-                   ("200", "latent"): ("1", "99.0 ± 0.0", "74.2 ± 0.0")}
+    assert got == {("100", "latent"): ("2", "20.0 ± 14.1 (n=2)", "15.0 ± 10.6 (n=2)"),
+                   ("100", "state"): ("1", "50.0 ± nan (n=1)", "37.5 ± nan (n=1)"),
+                   ("200", "latent"): ("1", "99.0 ± nan (n=1)", "74.2 ± nan (n=1)")}
     assert (tmp_path / "sac_latent.png").stat().st_size > 0

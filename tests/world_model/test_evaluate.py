@@ -83,6 +83,25 @@ def test_metrics_are_complete_and_finite_where_defined(run):
     rec = m["reconstruction"]
     assert _finite(rec["embedding_nmse"]) and rec["embedding_nmse"] > 0
     assert 0 <= rec["image_ssim"] <= 1 and _finite(rec["image_psnr"])
+    s = m["summary"]
+    assert s["latent_nmse_h5"] == r["latent_nmse"][4] and s["state_r2_proprio_h5"] == r["state_r2"]["proprio"][4]
+
+
+def test_summary_reports_the_partial_alignment_check(run):
+    _, _, _, _, m = run
+    a4 = m["summary"]["a4_partial_alignment"]
+    cv = m["probes"]["cv5_by_episode"]
+    assert a4["z_s_dims"] == len(m["task_dims"]) and a4["z_s_r2"] == cv["z_s"]["proprio"]["r2"]
+    assert a4["z_s_r2_per_dim"] == pytest.approx(a4["z_s_r2"] / a4["z_s_dims"])
+    if a4["z_c_dims"]:
+        assert a4["z_c_r2_per_dim"] == pytest.approx(cv["z_c"]["proprio"]["r2"] / a4["z_c_dims"])
+
+
+def test_partial_alignment_without_a_split_is_nan():
+    from tcwm_gym.world_model.evaluate import partial_alignment
+
+    a4 = partial_alignment({"z": {"proprio": {"r2": 0.9, "dims": 16}}})
+    assert a4["z_s_dims"] == a4["z_c_dims"] == 0 and math.isnan(a4["z_s_r2"]) and math.isnan(a4["z_c_r2_per_dim"])
 
 
 def test_only_validation_episodes_are_evaluated(run):
