@@ -1,14 +1,22 @@
-"""The goal-reaching evaluation protocol behind ``tcwm plan`` (DINO-WM style).
+"""The goal-reaching evaluation behind ``tcwm plan``: two named protocols, four planners.
 
-For each episode ``k``: reset the task with seed ``seed + k``, take a goal from the task's
-goal sampler (the protocol of DESIGN §5: Maze free cells, Wall the opposite room, Push-T a
-state 25 steps along a scripted push, DMC a reached pose, robosuite a successful state),
-then plan in latent space and execute closed loop until the simulator's own success test
-passes, the episode's step limit is hit, or the replanning budget is spent.
+``--protocol`` (:mod:`agents.protocols`) fixes where starts and goals come from, the CEM
+and MPC settings, the step budget, when success is tested and whether CEM may check its
+plan in the simulator: ``dinowm`` is DINO-WM's evaluation (with its simulator feedback,
+labelled in every output), ``strict`` has no simulator feedback and harder goals.
+``--planner`` is ``cem`` (CEM-MPC through the world model), ``oracle`` (the same CEM with
+the simulator as the model, :mod:`agents.oracle`), ``ldp`` (latent diffusion planning) or
+``random`` (uniform random actions, the chance baseline).
 
-Writes ``episodes.csv`` (one row per episode), ``summary.json`` (success rate, mean final
-latent distance, time per plan) and ``episodes.png`` (start, a few executed frames and the
-goal of the first episodes) to the output folder.
+Episode ``k`` uses seed ``seed + k`` for its start and goal. The planners' own noise (CEM
+samples, random actions) comes from a separate stream mixed from that episode seed and
+``agent_seed`` (default: the checkpoint's training seed), so runs on two model seeds never
+share their noise, and never replay the env's goal-sampling stream.
+
+Writes ``episodes.csv`` (one row per episode), ``summary.json`` (success rate with its 95 %
+Wilson interval, mean final latent distance, time per plan, the resolved protocol settings
+and, for ``dinowm``, any deviation from DINO-WM's) and ``episodes.png`` (start, a few
+executed frames and the goal of the first episodes) to the output folder.
 """
 
 from __future__ import annotations
@@ -23,6 +31,9 @@ from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
+
+from agents.common import stream_seed, wilson_interval
+from agents.protocols import DatasetSegments, ProtocolSettings, SimulatorCheck, held_out_episodes, resolve_protocol
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["PlanEvalConfig", "run_plan_eval"]
@@ -32,96 +43,146 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class PlanEvalConfig:
-    """Options of ``tcwm plan``."""
+    """Options of ``tcwm plan``; options left unset take the protocol's value."""
 
     checkpoint: str
     """World-model checkpoint (.safetensors)."""
-    planner: Literal["cem", "ldp", "random"] = "cem"
-    """Planner: CEM-MPC, latent diffusion planning, or uniform random actions (baseline)."""
+    planner: Literal["cem", "oracle", "ldp", "random"] = "cem"
+    """Planner: CEM-MPC on the model, the same CEM on the simulator (oracle), latent diffusion, or random actions."""
+    protocol: Literal["strict", "dinowm"] = "strict"
+    """Evaluation protocol: strict (no simulator feedback, hard goals, step budget) or dinowm (DINO-WM's, exactly)."""
     episodes: int = 50
     """Evaluation episodes."""
     seed: int = 99
     """Seed of episode k is seed + k (start state and goal)."""
+    goal_source: Literal["random", "dataset"] | None = None
+    """dinowm goals: the task's start/goal sampler or held-out dataset segments;
+    None: as DINO-WM (random on Wall/PointMaze, dataset elsewhere)."""
+    goal_h: int = 5
+    """dinowm: model steps from a dataset segment's start to its goal, and the planning horizon (DINO-WM goal_H)."""
+    dataset: str | None = None
+    """Dataset of --goal-source dataset; None: the checkpoint's training dataset, its held-out episodes."""
+    sim_feedback: bool | None = None
+    """dinowm: replay CEM's mean plan in the simulator after each iteration and stop on success;
+    None: on (never in strict)."""
     max_steps: int | None = None
-    """Env-step limit per episode (default: the task's episode length)."""
+    """Env-step budget per episode; None: strict the task's episode length, dinowm max-replans whole plans."""
     ldp: str | None = None
     """Folder of a trained LDP planner (`--planner ldp`)."""
-    horizon: int = 5
-    """CEM planning horizon (model steps)."""
-    samples: int = 300
-    """CEM samples per iteration."""
-    topk: int = 30
-    """CEM elites."""
-    iterations: int = 10
-    """CEM iterations per plan (DINO-WM: 10 Maze/Wall, 30 Push-T)."""
-    execute: int = 5
-    """Model steps executed before replanning."""
-    alpha_proprio: float = 0.0
-    """Weight of the proprio term of the CEM cost (DINO-WM: 0 Maze, 1 Push-T/Wall)."""
-    max_replans: int = 50
-    """Replanning budget per episode."""
+    horizon: int | None = None
+    """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
+    samples: int | None = None
+    """CEM samples per iteration; None: 300."""
+    topk: int | None = None
+    """CEM elites; None: 30."""
+    iterations: int | None = None
+    """CEM iterations per plan; None: 10 (dinowm on Push-T: 30)."""
+    execute: int | None = None
+    """Model steps executed before replanning; None: strict 5, dinowm the whole plan."""
+    alpha_proprio: float | None = None
+    """Weight of the proprio term of the CEM cost; None: 0 (dinowm on Wall and Push-T: 1)."""
+    max_replans: int | None = None
+    """Plans per episode at most; None: 50."""
+    agent_seed: int | None = None
+    """Seed of the planner's own noise (CEM samples, random actions), mixed with each episode seed;
+    None: the checkpoint's training seed."""
     plan_history: bool = False
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
-    """Output folder (default: <checkpoint dir>/plan-<planner>)."""
+    """Output folder (default: <checkpoint dir>/plan-<protocol>-<planner>)."""
     strip_episodes: int = 3
     """Episodes drawn in episodes.png."""
     threads: int = 1
     """torch CPU threads."""
 
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"--episodes {self.episodes} must be >= 1")
+        if self.goal_h < 1:
+            raise ValueError(f"--goal-h {self.goal_h} must be >= 1")
+        if self.planner == "ldp" and not self.ldp:
+            raise ValueError("--planner ldp needs --ldp DIR (train one with `tcwm train-ldp`)")
 
-def _make_agent(cfg: PlanEvalConfig, wm: Any, env: Any) -> Any:
+
+def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, run_seed: int) -> Any:
     if cfg.planner == "random":
         from agents.common import RandomAgent
 
-        return RandomAgent(env.action_space, wm.frameskip, execute=cfg.execute, seed=cfg.seed)
-    if cfg.planner == "cem":
+        return RandomAgent(env.action_space, wm.frameskip, execute=st.execute, seed=cfg.seed, run_seed=run_seed)
+    if cfg.planner in ("cem", "oracle"):
         from agents.cem import CEMAgent, CEMConfig
+        from agents.oracle import OracleAgent
 
-        return CEMAgent(wm, CEMConfig(horizon=cfg.horizon, samples=cfg.samples, topk=cfg.topk,
-                                      iterations=cfg.iterations, execute=cfg.execute,
-                                      alpha_proprio=cfg.alpha_proprio, max_replans=cfg.max_replans,
-                                      seed=cfg.seed), rollout=env.imagine)
+        ccfg = CEMConfig(horizon=st.horizon, samples=st.samples, topk=st.topk, iterations=st.iterations,
+                         execute=st.execute, min_std=st.min_std, max_replans=st.max_replans, seed=cfg.seed,
+                         alpha_proprio=st.alpha_proprio if cfg.planner == "cem" else 0.0)
+        return CEMAgent(wm, ccfg, rollout=env.imagine) if cfg.planner == "cem" else OracleAgent(wm, ccfg, env)
     from agents.ldp import LDPAgent
 
-    if not cfg.ldp:
-        raise ValueError("--planner ldp needs --ldp DIR (train one with `tcwm train-ldp`)")
     return LDPAgent.load(cfg.ldp, wm)
 
 
-def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, seed: int, keep_frames: bool) -> dict[str, Any]:
-    obs, info = env.reset(seed=seed)
+def _feedback(cfg: PlanEvalConfig, st: ProtocolSettings) -> bool:
+    """Whether this run's planner checks its plans in the simulator (only CEM and the oracle optimise)."""
+    return st.sim_feedback and cfg.planner in ("cem", "oracle")
+
+
+def _next_actions(env: Any, agent: Any, cfg: PlanEvalConfig, check: SimulatorCheck | None) -> np.ndarray:
+    """The env actions of one plan of ``agent`` from the env's current state."""
+    if cfg.planner == "oracle":
+        return agent.env_actions(stop=check)
+    if cfg.planner != "cem":
+        return agent.env_actions(env.current_latent(), env.goal_latent())
+    if cfg.plan_history:
+        z_hist, a_hist = env.history()
+        z_now, a_now = z_hist[0], None if a_hist is None else a_hist[0]
+    else:
+        z_now, a_now = env.current_latent(), None
+    return agent.env_actions(z_now, env.goal_latent(), goal_proprio=env.goal_proprio, a_hist=a_now, stop=check)
+
+
+def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, seed: int, options: dict[str, Any],
+             run_seed: int, keep_frames: bool) -> dict[str, Any]:
+    obs, info = env.reset(seed=seed, options=options)
     if hasattr(agent, "reset"):
-        agent.reset(seed=seed)
+        # The random agent mixes in its run seed itself; the CEM planners get the mixed seed.
+        agent.reset(seed=seed if cfg.planner == "random" else stream_seed(seed, run_seed))
+    check = SimulatorCheck(env, env.wm.frameskip) if _feedback(cfg, st) else None
     frames = [env.task.render()] if keep_frames else []
     goal_frame = env.goal_frame if keep_frames else None
-    steps, plans, success = 0, 0, bool(info["is_success"])
-    t_plan = 0.0
-    done = success
-    while not done:
-        if plans >= cfg.max_replans:
-            break
+    at_start = bool(info["is_success"])
+    # DINO-WM tests success only after executing a plan, so a start already at the goal still plans.
+    success = at_start and not st.success_at_plan_end
+    steps, plans, t_plan, ended = 0, 0, 0.0, False
+    while not (success or ended) and plans < st.max_replans:
         t0 = time.perf_counter()
-        if cfg.plan_history and cfg.planner == "cem":
-            z_hist, a_hist = env.history()
-            actions = agent.env_actions(z_hist[0], env.goal_latent(), a_hist=None if a_hist is None else a_hist[0])
-        else:
-            actions = agent.env_actions(env.current_latent(), env.goal_latent())
+        actions = _next_actions(env, agent, cfg, check)
         t_plan += time.perf_counter() - t0
         plans += 1
         for a in actions:
             obs, _, term, trunc, info = env.step(a)
             steps += 1
-            if info["is_success"]:
-                success = True
-            if success or term or trunc:
-                done = True
+            success = bool(info["is_success"]) and not st.success_at_plan_end
+            ended = bool(term or trunc)
+            if success or ended:
                 break
+        if st.success_at_plan_end:
+            success = bool(info["is_success"])  # the state reached by the executed plan
         if keep_frames:
             frames.append(env.task.render())
-    return {"seed": seed, "success": bool(success), "env_steps": steps, "plans": plans,
-            "final_latent_distance": float(info["latent_distance"]),
-            "time_per_plan_s": t_plan / max(1, plans), "frames": frames, "goal_frame": goal_frame}
+    return {"seed": seed, "success": bool(success), "success_at_start": at_start, "env_steps": steps, "plans": plans,
+            "sim_checks": 0 if check is None else check.calls,
+            "final_latent_distance": float(info["latent_distance"]), "time_per_plan_s": t_plan / max(1, plans),
+            "frames": frames, "goal_frame": goal_frame}
+
+
+def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
+    """``seed -> reset options``: dataset segments, or ``{}`` for the task's own sampler."""
+    if st.goal_source == "random":
+        return lambda seed: {}
+    path, episodes = held_out_episodes(wm.header, cfg.dataset)
+    segments = DatasetSegments(path, episodes, wm.frameskip * cfg.goal_h + 1, wm.task)
+    return segments.options
 
 
 def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
@@ -129,26 +190,29 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     import torch
 
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
+    from tcwm_gym.tasks.registry import task_spec
     from tcwm_gym.world_model import load_world_model
 
     torch.set_num_threads(cfg.threads)
     wm = load_world_model(cfg.checkpoint)
-    out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{cfg.planner}")
+    st = resolve_protocol(cfg, wm.task, wm.frameskip, task_spec(wm.task).max_steps)
+    run_seed = int(cfg.agent_seed if cfg.agent_seed is not None else wm.header.get("train", {}).get("seed", 0))
+    out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{st.protocol}-{cfg.planner}")
     out.mkdir(parents=True, exist_ok=True)
-    env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=cfg.max_steps)
-    agent = _make_agent(cfg, wm, env)
+    goal_options = _goal_options(cfg, st, wm)
+    env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps)
+    agent = _make_agent(cfg, st, wm, env, run_seed)
     rows, strips = [], []
-    for k in tqdm(range(cfg.episodes), desc=f"plan {cfg.planner} {wm.task}", disable=not progress):
-        ep = _episode(env, agent, cfg, cfg.seed + k, keep_frames=k < cfg.strip_episodes)
+    desc = f"plan {st.protocol} {cfg.planner} {wm.task}"
+    for k in tqdm(range(cfg.episodes), desc=desc, disable=not progress):
+        seed = cfg.seed + k
+        ep = _episode(env, agent, cfg, st, seed, goal_options(seed), run_seed, keep_frames=k < cfg.strip_episodes)
         if k < cfg.strip_episodes:
             strips.append(ep)
-        rows.append({key: v for key, v in ep.items() if key not in ("frames", "goal_frame")})
+        rows.append({"protocol": st.protocol, "planner": cfg.planner, "sim_feedback": _feedback(cfg, st),
+                     **{key: v for key, v in ep.items() if key not in ("frames", "goal_frame")}})
     env.close()
-    succ = np.array([r["success"] for r in rows], dtype=float)
-    summary = {"task": wm.task, "method": wm.method, "planner": cfg.planner, "episodes": len(rows),
-               "success_rate": float(succ.mean()), "final_latent_distance": float(np.mean([r["final_latent_distance"] for r in rows])),
-               "time_per_plan_s": float(np.mean([r["time_per_plan_s"] for r in rows])),
-               "env_steps_mean": float(np.mean([r["env_steps"] for r in rows])), "config": asdict(cfg)}
+    summary = _summary(rows, cfg, st, wm, run_seed)
     with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -157,6 +221,22 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     _strip_figure(strips, out / "episodes.png")
     summary["out"] = str(out)
     return summary
+
+
+def _summary(rows: list[dict[str, Any]], cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any,
+             run_seed: int) -> dict[str, Any]:
+    """One summary row: success with its 95 % Wilson interval, and everything needed to read it."""
+    n, wins = len(rows), sum(bool(r["success"]) for r in rows)
+    low, high = wilson_interval(wins, n)
+    return {"task": wm.task, "method": wm.method, "planner": cfg.planner, "protocol": st.protocol,
+            "goal_source": st.goal_source, "sim_feedback": _feedback(cfg, st),
+            "episodes": n, "successes": wins, "success_rate": wins / n, "success_ci95": [low, high],
+            "success_at_start": sum(bool(r["success_at_start"]) for r in rows),
+            "final_latent_distance": float(np.mean([r["final_latent_distance"] for r in rows])),
+            "time_per_plan_s": float(np.mean([r["time_per_plan_s"] for r in rows])),
+            "env_steps_mean": float(np.mean([r["env_steps"] for r in rows])),
+            "sim_checks_mean": float(np.mean([r["sim_checks"] for r in rows])), "agent_seed": run_seed,
+            "settings": asdict(st), "deviations": list(st.deviations), "config": asdict(cfg)}
 
 
 def _strip_figure(episodes: list[dict[str, Any]], path: Path, cols: int = 6) -> None:

@@ -75,11 +75,11 @@ def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namesp
 
 
 def _execute(planner: str) -> int:
-    """Model steps run per plan: CEM's default, or the LDP agent's H_a (random copies it)."""
+    """Model steps run per plan: CEM's default (strict protocol), or the LDP agent's H_a (random copies it)."""
     from agents.ldp import LDPConfig
-    from agents.plan_eval import PlanEvalConfig
+    from agents.protocols import STRICT
 
-    return LDPConfig().execute if planner == "ldp" else PlanEvalConfig.execute
+    return LDPConfig().execute if planner == "ldp" else int(STRICT["execute"])
 
 
 def _budget(planner: str, args: argparse.Namespace) -> str:

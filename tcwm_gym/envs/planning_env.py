@@ -16,9 +16,12 @@ Goals come from ``reset(options=...)``:
 * nothing: ``task.sample_goal(self.np_random)`` (the evaluation protocol), redrawn while the
   start state already satisfies it.
 
-``distance_threshold=None`` calibrates the latent threshold once, at the first reset, as
-0.1 x the median pooled-latent distance between the start frames of four fixed seeds
-(10000..10003): a scale-free "10 % of a typical start-to-start distance".
+``{"start_state": s}`` (with any of the above) starts the episode from ``s`` instead of the
+seed's start, e.g. the first state of a dataset segment. The goal's raw proprio is kept as
+:attr:`TCWMPlanningEnv.goal_proprio` for the planners' proprio cost term.
+
+``distance_threshold=None`` calibrates the latent threshold once, at the first reset
+(:func:`~tcwm_gym.envs.goal_sources.calibrate_threshold`: 10 % of a typical start-to-start distance).
 
 ``dream=True``: ``step`` advances the world model, not the simulator. One dream step is
 one *model* step = ``frameskip`` env steps: the action ``(A,)`` is repeated ``frameskip``
@@ -47,19 +50,15 @@ from gymnasium import spaces
 from torch import Tensor
 
 from tcwm_gym.envs.factory import resolve_world_model
+from tcwm_gym.envs.goal_sources import (CALIBRATION_FRACTION, CALIBRATION_SEEDS, calibrate_threshold, dataset_step,
+                                        render_state, sample_unreached_goal)
 from tcwm_gym.envs.task_env import TaskEnv
 from tcwm_gym.tasks.base import Task
 from tcwm_gym.world_model.api import TCWMWorldModel
 
 __all__ = ["TCWMPlanningEnv", "CALIBRATION_SEEDS", "CALIBRATION_FRACTION"]
 
-CALIBRATION_SEEDS = (10000, 10001, 10002, 10003)
-"""Start states whose latent spread sets the default ``distance_threshold``."""
-CALIBRATION_FRACTION = 0.1
-"""Default threshold = this fraction of the median start-to-start latent distance."""
-GOAL_TRIES = 20
-"""Sampled goals already reached at the start are redrawn at most this many times."""
-_GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset"}
+_GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset", "start_state"}
 
 
 def _goal_env_base() -> type:
@@ -129,6 +128,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         self._acts: list[np.ndarray] = []
         self._goal_z: Tensor | None = None
         self._goal_state: np.ndarray | None = None
+        self._goal_proprio: np.ndarray | None = None
         self._steps = 0
 
     # -- goals and rewards ----------------------------------------------------------
@@ -141,6 +141,11 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
     def goal_state(self) -> np.ndarray | None:
         """The simulator goal state of this episode (``None`` for a goal image)."""
         return None if self._goal_state is None else self._goal_state.copy()
+
+    @property
+    def goal_proprio(self) -> np.ndarray | None:
+        """The raw proprio of this episode's goal (``None`` for a goal image given without one)."""
+        return None if self._goal_proprio is None else self._goal_proprio.copy()
 
     @property
     def goal_frame(self) -> np.ndarray | None:
@@ -229,9 +234,12 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; use one of {sorted(_GOAL_KEYS)}")
         if self._threshold is None:
-            self._threshold = self._calibrate_threshold()
+            self._threshold = calibrate_threshold(self.task, self.wm)
         task_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
         obs, _ = self._env.reset(seed=task_seed)
+        if "start_state" in options:  # e.g. the first state of a dataset segment (DINO-WM's dset goals)
+            self.task.set_state(np.asarray(options["start_state"], dtype=np.float64))
+            obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
         self._set_goal(options)
         self._zs, self._acts, self._steps = [self._encode(obs["pixels"], obs["proprio"])], [], 0
         ag = self._pooled(self._zs[-1])
@@ -326,62 +334,18 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
             if proprio is None:  # the standardised zero: the training data's mean proprio
                 proprio = self.wm.proprio_norm.mean
         elif "goal_from_dataset" in options:
-            frame, proprio, state = self._dataset_goal(options["goal_from_dataset"])
+            frame, proprio, state = dataset_step(self.task, options["goal_from_dataset"])
         elif "goal_state" in options:
             state = np.asarray(options["goal_state"], dtype=np.float64)
-            frame, proprio = self._render_state(state)
+            frame, proprio = render_state(self.task, state)
         else:
-            state = self._sample_goal()
-            frame, proprio = self._render_state(state)
+            state = sample_unreached_goal(self.task, self.np_random)
+            frame, proprio = render_state(self.task, state)
         self._goal_state = state
+        # Kept for the planners' proprio cost term; unknown for a goal image given without one.
+        known = "goal_image" not in options or options.get("goal_proprio") is not None
+        self._goal_proprio = np.array(proprio, dtype=np.float32, copy=True) if known else None
         self._goal_frame = np.array(frame, dtype=np.uint8, copy=True)
         self._goal_z = self._encode(frame, proprio)
         if hasattr(self.task, "set_goal"):
             self.task.set_goal(state)
-
-    def _sample_goal(self) -> np.ndarray:
-        """A goal from the task's sampler that the start state does not already satisfy.
-
-        Samplers that roll out from the current state (DMC, Push-T) or draw any free cell
-        (PointMaze) can return a goal within the success radius; such an episode would count
-        as solved with zero actions, so it is redrawn (up to ``GOAL_TRIES`` times).
-        """
-        for _ in range(GOAL_TRIES):
-            goal = self.task.sample_goal(self.np_random)
-            if not self.task.is_success(goal):
-                return goal
-        raise RuntimeError(f"{self.task.spec.name}: {GOAL_TRIES} sampled goals were all reached at the start; "
-                           "the task's success threshold is too loose for its goal sampler")
-
-    def _render_state(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        current = self.task.get_state()
-        try:
-            self.task.set_state(state)
-            return self.task.render().copy(), self.task.proprio().copy()
-        finally:
-            self.task.set_state(current)
-
-    def _dataset_goal(self, where: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        from tcwm_gym.data.dataset import OfflineDataset
-
-        if not isinstance(where, (tuple, list)) or len(where) != 3:
-            raise ValueError(f"goal_from_dataset must be (path, episode, step), got {where!r}")
-        path, episode, step = where
-        with OfflineDataset(path) as ds:
-            if ds.task != self.task.spec.name:
-                raise ValueError(f"dataset {path} holds task {ds.task!r}, not {self.task.spec.name!r}")
-            ep = ds.episode(int(episode), keys=("rgb", "proprio", "states"))
-        t = int(step)
-        if not -len(ep["rgb"]) <= t < len(ep["rgb"]):
-            raise ValueError(f"step {t} out of range for episode {episode} of length {len(ep['rgb'])}")
-        return ep["rgb"][t], ep["proprio"][t], np.asarray(ep["states"][t], dtype=np.float64)
-
-    def _calibrate_threshold(self) -> float:
-        frames, props = [], []
-        for s in CALIBRATION_SEEDS:
-            self.task.reset(seed=s)
-            frames.append(self.task.render().copy())
-            props.append(self.task.proprio().copy())
-        z = self.wm.pooled(self.wm.encode(np.stack(frames), np.stack(props))).cpu().numpy()
-        dists = [np.linalg.norm(z[i] - z[j]) for i in range(len(z)) for j in range(i + 1, len(z))]
-        return max(float(CALIBRATION_FRACTION * np.median(dists)), 1e-6)

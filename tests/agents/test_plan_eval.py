@@ -6,6 +6,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from agents.plan_eval import PlanEvalConfig, run_plan_eval
 from tcwm_gym.cli import main
@@ -100,3 +101,40 @@ def test_cem_plans_through_the_env_and_can_use_the_history(tmp_path, wall_checkp
     run_plan_eval(cfg, progress=False)
     # The history grows from the reset frame up to num_hist frames, one model step apart.
     assert shapes and shapes[0] == (8, 1) and max(s[1] for s in shapes) > 1
+
+
+def test_random_baseline_stream_depends_on_the_run_seed(tmp_path, wall_checkpoint):
+    import gymnasium as gym
+
+    from agents.common import RandomAgent
+
+    space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    a0, a1 = RandomAgent(space, 2, seed=99, run_seed=0), RandomAgent(space, 2, seed=99, run_seed=1)
+    assert not np.allclose(a0.env_actions(), a1.env_actions())  # same episode, another run: other actions
+    ckpt, _ = wall_checkpoint
+    base = dict(checkpoint=str(ckpt), planner="random", episodes=2, seed=99, max_steps=12, execute=1, max_replans=3,
+                strip_episodes=0)
+
+    def distances(**kw):
+        s = run_plan_eval(PlanEvalConfig(**base, **kw, out=str(tmp_path / str(kw))), progress=False)
+        rows = list(csv.DictReader((tmp_path / str(kw) / "episodes.csv").open()))
+        return s["agent_seed"], [float(r["final_latent_distance"]) for r in rows]
+
+    default, explicit, other = distances(), distances(agent_seed=0), distances(agent_seed=1)
+    assert default == explicit and default[0] == 0  # default: the checkpoint's training seed
+    assert other[0] == 1 and not np.allclose(other[1], default[1])
+
+
+def test_summary_carries_a_wilson_interval(tmp_path, wall_checkpoint):
+    from agents.common import wilson_interval
+
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="0..n"):
+        wilson_interval(3, 2)
+    cfg = PlanEvalConfig(checkpoint=str(wall_checkpoint[0]), planner="random", episodes=3, max_steps=4,
+                         out=str(tmp_path / "w"), strip_episodes=0)
+    s = run_plan_eval(cfg, progress=False)
+    assert s["success_ci95"] == list(wilson_interval(s["successes"], 3))
+    assert json.loads((tmp_path / "w" / "summary.json").read_text())["success_ci95"] == s["success_ci95"]

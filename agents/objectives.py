@@ -1,0 +1,115 @@
+"""Planning objectives in a world model's latent space: the latent goal cost and its proprio term.
+
+:func:`latent_goal_cost` is DINO-WM's ``objective_fn_last``: the mean squared error of the
+last predicted latent to the goal latent, for all candidates of one CEM iteration rolled
+out in a single batched call, plus ``alpha_proprio`` times a proprio term whose form
+depends on what the model has (:func:`proprio_term_kind`):
+
+* ``dinowm``: the latent is ``[visual tokens, proprio embedding]`` per patch; the latent
+  term compares the visual channels only and the proprio term the proprio-embedding
+  channels, exactly as DINO-WM does.
+* ``tcwm`` with a proprio head (``use_sdyn``): the head's predicted proprio at the last
+  step vs the goal frame's measured proprio, both standardised by the model's proprio
+  normaliser so that no dimension dominates by its units. The head is trained by direct
+  regression on the next proprio (L^s_dyn), so its output is in the goal's own units and
+  its error is an interpretable state error. The z^s block is not used here: it is
+  aligned to proprio only contrastively (InfoNCE, scale-free) and is already inside the
+  latent MSE term, so adding it would only re-weight dims that are counted once already.
+* ``tcwm`` without a proprio head (the w/o L^s_dyn ablation) but with the alignment head:
+  the z^s block (``wm.task_dims``) of the pooled last latent vs the goal's pooled z^s, the
+  only proprio-aligned part such a model has.
+
+A model with none of these (``muzero``, or tcwm without both heads) has no proprio term;
+asking for one is an error that names the fix.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Literal
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from agents.common import as_history, as_single
+
+__all__ = ["CostFn", "latent_goal_cost", "proprio_term_kind"]
+
+CostFn = Callable[[Tensor], Tensor]
+"""Batched cost: actions ``(N, K, dA)`` -> costs ``(N,)`` (lower is better)."""
+
+ProprioTerm = Literal["channels", "head", "zs"]
+
+
+def proprio_term_kind(wm: Any) -> ProprioTerm:
+    """Which proprio term ``alpha_proprio > 0`` adds for this model (see the module docstring).
+
+    Raises:
+        ValueError: the model has no proprio head, no proprio channels and no z^s block.
+    """
+    if wm.method == "dinowm":
+        return "channels"
+    if wm.model.proprio_head is not None:
+        return "head"
+    if len(wm.task_dims):
+        return "zs"
+    raise ValueError(f"alpha_proprio > 0 needs a proprio head, proprio channels (dinowm) or a z^s block; this "
+                     f"{wm.method} model has none; set --alpha-proprio 0")
+
+
+def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: float = 0.0,
+                     goal_proprio: Any = None, a_hist: Any = None, rollout: Callable[..., Any] | None = None
+                     ) -> CostFn:
+    """DINO-WM's planning objective for a :class:`~tcwm_gym.world_model.TCWMWorldModel`.
+
+    Args:
+        wm: the world model.
+        z_hist: observed latents ``(N_tok, d)``, ``(H0, N_tok, d)`` or ``(1, H0, N_tok, d)``.
+        z_goal: goal latent ``(N_tok, d)`` or ``(1, N_tok, d)``.
+        alpha_proprio: weight of the proprio term (module docstring: which term, and why).
+        goal_proprio: raw goal proprio ``(P,)``; needed by the proprio-head term.
+        a_hist: env actions between the history frames ``(H0 - 1, fs * A)`` when ``H0 > 1``.
+        rollout: ``rollout(z_hist, actions, a_hist=..., return_proprio=...)`` used for the
+            batched imagination, e.g. :meth:`TCWMPlanningEnv.imagine`; default ``wm.rollout``.
+
+    Returns:
+        A cost function of raw env actions ``(N, K, fs * A)`` -> ``(N,)``.
+    """
+    dev = wm.device
+    rollout = rollout or wm.rollout
+    zh, zg = as_history(z_hist, dev), as_single(z_goal, dev)
+    if zh.shape[-2:] != zg.shape:
+        raise ValueError(f"z_hist {tuple(zh.shape)} and z_goal {tuple(zg.shape)} must share (N, d)")
+    ah = None if a_hist is None else torch.as_tensor(np.asarray(a_hist, np.float32), device=dev).reshape(
+        1, zh.shape[1] - 1, -1)
+    kind = proprio_term_kind(wm) if alpha_proprio > 0 else None
+    if wm.method == "dinowm":
+        kind = "channels"  # the latent term must drop the proprio channels even at alpha = 0
+    use_head = kind == "head"
+    if use_head:
+        if goal_proprio is None:
+            raise ValueError("alpha_proprio > 0 needs goal_proprio (the goal's raw proprio vector); a goal image "
+                             "needs goal_proprio in reset(options=...)")
+        gp = wm.proprio_norm(torch.as_tensor(np.asarray(goal_proprio, np.float32), device=dev).reshape(1, -1))
+    if kind == "zs":
+        dims = torch.as_tensor(wm.task_dims, device=dev)
+        g_zs = zg.mean(-2)[dims]
+
+    def cost(actions: Tensor) -> Tensor:
+        n = actions.shape[0]
+        hist = zh.expand(n, *zh.shape[1:])
+        ahn = None if ah is None else ah.expand(n, *ah.shape[1:])
+        out = rollout(hist, actions, a_hist=ahn, return_proprio=use_head)
+        z_last = (out[0] if use_head else out)[:, -1]
+        if kind == "channels":
+            vis, prop = wm.model.split_latent(z_last - zg)
+            c = vis.pow(2).mean((1, 2))
+            return c + alpha_proprio * prop.pow(2).mean((1, 2)) if alpha_proprio > 0 else c
+        c = (z_last - zg).pow(2).mean((1, 2))
+        if use_head:
+            c = c + alpha_proprio * (wm.proprio_norm(out[1][:, -1]) - gp).pow(2).mean(1)
+        elif kind == "zs":
+            c = c + alpha_proprio * (z_last.mean(-2)[:, dims] - g_zs).pow(2).mean(1)
+        return c
+
+    return cost
