@@ -126,7 +126,8 @@ def resolve_protocol(cfg: Any, task: str, frameskip: int, episode_steps: int) ->
     s = {**ref, **given}
     source = cfg.goal_source or DINOWM_GOAL_SOURCE.get(task, "dataset")
     sim = True if cfg.sim_feedback is None else bool(cfg.sim_feedback)
-    deviations = [f"{k}={s[k]} (DINO-WM {ref[k]})" for k in sorted(given) if s[k] != ref[k]]
+    # The replanning cap is ours (DINO-WM replans forever), so changing it is no deviation.
+    deviations = [f"{k}={s[k]} (DINO-WM {ref[k]})" for k in sorted(given) if s[k] != ref[k] and k != "max_replans"]
     if cfg.goal_h != GOAL_H:
         deviations.append(f"goal_h={cfg.goal_h} (DINO-WM {GOAL_H})")
     if not sim:
