@@ -35,9 +35,19 @@ def resize_frames(frames: np.ndarray, size: int) -> torch.Tensor:
     return x
 
 
-def visual_loss(decoder: VisualDecoder, embeddings: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
-    """Pixel MSE of the decoder on *detached* embeddings: no gradient reaches their source."""
-    return F.mse_loss(decoder(embeddings.detach()), targets)
+def visual_loss(decoder: VisualDecoder, embeddings: torch.Tensor, targets: torch.Tensor,
+                background: torch.Tensor | None = None, fg_weight: float = 0.0) -> torch.Tensor:
+    """Pixel MSE of the decoder on *detached* embeddings: no gradient reaches their source.
+
+    With a ``background`` (the mean training frame) each pixel is weighted by
+    ``1 + fg_weight * |target - background|``: the agent (a dot of a few pixels, a thin arm)
+    is otherwise too small a share of the MSE for the decoder to draw it at all.
+    """
+    err = (decoder(embeddings.detach()) - targets) ** 2
+    if background is None or fg_weight <= 0:
+        return err.mean()
+    w = 1.0 + fg_weight * (targets - background).abs().mean(dim=-3, keepdim=True)
+    return (err * w).sum() / (w.sum() * err.shape[-3])
 
 
 def train_visual_decoder(
@@ -52,8 +62,11 @@ def train_visual_decoder(
     lr: float = 2e-3,
     seed: int = 0,
     progress: bool = True,
+    fg_weight: float = 10.0,
 ) -> dict[str, float]:
     """Fit a :class:`VisualDecoder` and add it to each checkpoint in ``checkpoints``.
+
+    ``fg_weight`` up-weights pixels that differ from the mean training frame (see :func:`visual_loss`).
 
     Returns:
         ``{"vis_mse": final training MSE}``.
@@ -70,13 +83,14 @@ def train_visual_decoder(
             imgs.append(resize_frames(ds.group(i)["obs/rgb"][sel], image_size))
         tokens = torch.from_numpy(np.concatenate(toks)).float()
         frames = torch.cat(imgs)
+        background = frames.mean(dim=0)
         torch.manual_seed(seed)
         dec = VisualDecoder(tokens.shape[-1], tokens.shape[-2], image_size=image_size, channels=channels)
         opt = torch.optim.Adam(dec.parameters(), lr=lr)
         loss = torch.tensor(float("nan"))
         for _ in tqdm(range(steps), desc="visual decoder", disable=not progress):
             idx = torch.from_numpy(rng.integers(0, len(tokens), size=min(batch_size, len(tokens))))
-            loss = visual_loss(dec, tokens[idx], frames[idx])
+            loss = visual_loss(dec, tokens[idx], frames[idx], background, fg_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -85,7 +99,7 @@ def train_visual_decoder(
         weights, head = read_checkpoint(ck)
         weights = {k: v for k, v in weights.items() if not k.startswith(VIS_PREFIX)}
         head["visual_decoder"] = {"image_size": image_size, "channels": channels, "steps": steps,
-                                  "train_mse": float(loss.detach())}
+                                  "fg_weight": fg_weight, "train_loss": float(loss.detach())}
         head.pop("format", None)
         save_checkpoint(ck, {**weights, **state}, head)
     log.info("visual decoder: %d steps, train mse %.4f", steps, float(loss.detach()))
