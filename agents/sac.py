@@ -4,28 +4,37 @@ Usage::
 
     python -m agents.sac --task reacher --obs latent --total-steps 20000 --out runs/sac-reacher
     python -m agents.sac --task cheetah --obs pixels          # SB3 CnnPolicy on 64 px frames
+    python -m agents.sac --task reacher --encoder-backend onnxruntime --tensorboard runs/tb
 
 ``--obs`` picks what the agent sees, all on the same simulator and reward:
 ``latent`` (the TC-WM latent of ``gym.make("TCWM-<Task>-v0")``), ``embedding`` (pooled
 frozen-encoder tokens, no world model), ``pixels`` (raw frames, ``CnnPolicy``) and
-``state`` (the true proprio/state vector).
+``state`` (the true proprio/state vector). ``--tensorboard DIR`` passes SB3's
+``tensorboard_log`` (losses, episode returns and the periodic evaluation returns);
+it needs the optional ``tensorboard`` package (``pip install 'tcwm-gym[tensorboard]'``).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import logging
 import os
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
-from tcwm_gym.atomic import atomic_path
 
-__all__ = ["SACConfig", "make_env", "train_sac", "evaluate_policy_returns"]
+from tcwm_gym.atomic import atomic_path
+from tcwm_gym.errors import TCWMError
+
+__all__ = ["SACConfig", "make_env", "train_sac", "evaluate_policy_returns", "tensorboard_dir"]
+
+TENSORBOARD_HINT = "pip install 'tcwm-gym[tensorboard]'"
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +81,10 @@ class SACConfig:
     """Show SB3's progress bar."""
     threads: int = 1
     """torch CPU threads."""
+    encoder_backend: Literal["torch", "onnxruntime"] = "torch"
+    """Runtime of the frozen encoder for --obs latent/embedding (onnxruntime: same latents, faster on CPU)."""
+    tensorboard: str | None = None
+    """TensorBoard log folder (SB3's tensorboard_log); needs the tensorboard package."""
 
 
 def make_env(cfg: SACConfig, seed_offset: int = 0) -> gym.Env:
@@ -86,7 +99,8 @@ def make_env(cfg: SACConfig, seed_offset: int = 0) -> gym.Env:
     if cfg.obs == "latent":
         from tcwm_gym.envs.factory import make_latent_env
 
-        return make_latent_env(cfg.task, checkpoint=cfg.checkpoint, latent=cfg.latent, history=cfg.history, **kw)
+        return make_latent_env(cfg.task, checkpoint=cfg.checkpoint, latent=cfg.latent, history=cfg.history,
+                               encoder_backend=cfg.encoder_backend, **kw)
     base = TaskEnv(cfg.task, **kw)
     if cfg.obs == "state":
         return StateObservation(base)
@@ -94,7 +108,7 @@ def make_env(cfg: SACConfig, seed_offset: int = 0) -> gym.Env:
         return PixelObservation(base, size=cfg.pixel_size)
     from tcwm_gym.encoders import load_encoder
 
-    return FrozenEmbeddingObservation(base, load_encoder("efficientnet-lite0"))
+    return FrozenEmbeddingObservation(base, load_encoder("efficientnet-lite0", backend=cfg.encoder_backend))
 
 
 def evaluate_policy_returns(model: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
@@ -112,12 +126,27 @@ def evaluate_policy_returns(model: Any, env: gym.Env, episodes: int, seed: int) 
     return returns
 
 
+def tensorboard_dir(cfg: SACConfig) -> str | None:
+    """``cfg.tensorboard``, checked: the tensorboard package must be importable.
+
+    Raises:
+        ImportError: a log folder was asked for but tensorboard is not installed (one line
+            naming the install command).
+    """
+    if cfg.tensorboard is None:
+        return None
+    if importlib.util.find_spec("tensorboard") is None:
+        raise ImportError(f"--tensorboard needs the tensorboard package: run `{TENSORBOARD_HINT}`")
+    return str(cfg.tensorboard)
+
+
 def train_sac(cfg: SACConfig) -> dict[str, Any]:
     """Train SAC, evaluating every ``eval_every`` steps; returns the learning curve."""
     import torch
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
+    tb_dir = tensorboard_dir(cfg)  # fail before building envs, not after
     torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -128,7 +157,7 @@ def train_sac(cfg: SACConfig) -> dict[str, Any]:
     policy = "CnnPolicy" if cfg.obs == "pixels" else "MlpPolicy"
     model = SAC(policy, env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                 learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gradient_steps=cfg.gradient_steps,
-                seed=cfg.seed, verbose=0, device="auto")
+                seed=cfg.seed, verbose=0, device="auto", tensorboard_log=tb_dir)
     curve: list[dict[str, float]] = []
 
     class _Eval(BaseCallback):
@@ -137,11 +166,15 @@ def train_sac(cfg: SACConfig) -> dict[str, Any]:
                 rets = evaluate_policy_returns(self.model, eval_env, cfg.eval_episodes, seed=10_000 + cfg.seed)
                 curve.append({"step": self.num_timesteps, "return_mean": float(np.mean(rets)),
                               "return_std": float(np.std(rets))})
+                self.logger.record("eval/return_mean", curve[-1]["return_mean"])
+                self.logger.record("eval/return_std", curve[-1]["return_std"])
+                self.logger.dump(self.num_timesteps)  # SB3 dumps only at episode ends otherwise
                 log.info("step %d: eval return %.1f ± %.1f", self.num_timesteps, curve[-1]["return_mean"],
                          curve[-1]["return_std"])
             return True
 
-    model.learn(total_timesteps=cfg.total_steps, callback=_Eval(), progress_bar=cfg.progress)
+    model.learn(total_timesteps=cfg.total_steps, callback=_Eval(), progress_bar=cfg.progress,
+                tb_log_name=f"sac-{cfg.task}-{cfg.obs}-s{cfg.seed}")
     if not curve or curve[-1]["step"] != cfg.total_steps:
         rets = evaluate_policy_returns(model, eval_env, cfg.eval_episodes, seed=10_000 + cfg.seed)
         curve.append({"step": cfg.total_steps, "return_mean": float(np.mean(rets)), "return_std": float(np.std(rets))})
@@ -162,7 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    res = train_sac(config_from_args(SACConfig, args))
+    try:
+        res = train_sac(config_from_args(SACConfig, args))
+    except (TCWMError, ImportError, ValueError, FileNotFoundError) as exc:
+        print(f"agents.sac: error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps({k: res[k] for k in ("task", "obs", "seed", "final_return")}))
     return 0
 

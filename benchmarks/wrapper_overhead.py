@@ -2,69 +2,121 @@
 
 Usage::
 
-    python -m benchmarks.wrapper_overhead [--tasks wall reacher] [--steps 200] [--num-envs 1 4]
+    python -m benchmarks.wrapper_overhead [--tasks wall reacher] [--num-envs 1 8] [--steps 200]
+        [--backends torch onnxruntime] [--rounds 5] [--no-write]
 
 For each task and number of sub-envs it times ``step`` of (a) the plain ``TCWMTask-*`` env
 (simulate + render) and (b) the same env behind the TC-WM latent wrapper (simulate + render +
-frozen encoder + projection; one batched encoder call for all sub-envs), in the same process,
-one after the other. Writes ``benchmarks/results/wrapper_overhead.{csv,md}``.
+frozen encoder + projection; one batched encoder call for all sub-envs), once per encoder
+backend, side by side in one row. The variants are timed in interleaved rounds in the same
+process (raw, torch, onnxruntime, raw, ...) and each reports its median round, so that load
+from other processes hits all of them alike and the ratios stay meaningful on a shared machine.
+Writes ``benchmarks/results/wrapper_overhead.{csv,md}`` unless ``--no-write``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 
 from benchmarks.common import stamp, write_results
 
+BACKEND_COLUMNS = {"torch": "torch", "onnxruntime": "ort"}
+"""Encoder backend -> the short name its columns use."""
 
-def _time_vec(venv, steps: int, seed: int) -> float:
-    venv.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    n = venv.num_envs
-    venv.step(rng.uniform(-1, 1, (n,) + venv.single_action_space.shape).astype(np.float32))  # warm-up
+
+def _actions(venv: Any, rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(-1, 1, (venv.num_envs,) + venv.single_action_space.shape).astype(np.float32)
+
+
+def _time_round(venv: Any, steps: int, rng: np.random.Generator) -> float:
+    """Mean ms per vector step over ``steps`` steps (autoreset keeps episodes going)."""
     t0 = time.perf_counter()
     for _ in range(steps):
-        venv.step(rng.uniform(-1, 1, (n,) + venv.single_action_space.shape).astype(np.float32))
+        venv.step(_actions(venv, rng))
     return 1000 * (time.perf_counter() - t0) / steps
 
 
-def main() -> None:
+def time_variants(variants: dict[str, Any], steps: int, rounds: int, seed: int) -> dict[str, float]:
+    """Median ms per vector step of each vector env, timed in interleaved rounds.
+
+    Args:
+        variants: name -> vector env (already built).
+        steps: timed steps in all, split evenly over the rounds.
+        rounds: number of interleaved rounds.
+        seed: seed of the resets and of the random actions.
+    """
+    rngs = {}
+    for name, venv in variants.items():
+        venv.reset(seed=seed)
+        rngs[name] = np.random.default_rng(seed)
+        venv.step(_actions(venv, rngs[name]))  # warm-up: first-call allocations, lazy graph setup
+    per_round = max(1, steps // rounds)
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    for _ in range(rounds):
+        for name, venv in variants.items():
+            times[name].append(_time_round(venv, per_round, rngs[name]))
+    return {name: float(np.median(t)) for name, t in times.items()}
+
+
+def overhead_row(task: str, num_envs: int, ms: dict[str, float], backends: list[str]) -> dict[str, Any]:
+    """One table row: raw ms, then per backend its ms, ratio to raw and overhead per env step."""
+    row: dict[str, Any] = {"task": task, "num_envs": num_envs, "raw_ms_per_step": ms["raw"]}
+    for backend in backends:
+        short = BACKEND_COLUMNS[backend]
+        row[f"{short}_ms_per_step"] = ms[backend]
+    for backend in backends:
+        short = BACKEND_COLUMNS[backend]
+        row[f"{short}_ratio"] = ms[backend] / ms["raw"]
+        row[f"{short}_overhead_ms_per_env_step"] = (ms[backend] - ms["raw"]) / num_envs
+    return row
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    """Run the benchmark; returns the rows (also written unless ``--no-write``)."""
     import gymnasium as gym
     import torch
 
     import tcwm_gym  # noqa: F401
-    from tcwm_gym.envs.factory import make_latent_vec_env, default_checkpoint
+    from tcwm_gym.envs.factory import default_checkpoint, make_latent_vec_env
     from tcwm_gym.envs.registration import task_id
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=["wall", "reacher"], help="tasks (need a shipped checkpoint)")
-    p.add_argument("--num-envs", nargs="+", type=int, default=[1, 4], help="sub-env counts")
-    p.add_argument("--steps", type=int, default=200, help="timed vector steps")
-    p.add_argument("--threads", type=int, default=1, help="torch threads in the main process")
+    p.add_argument("--num-envs", nargs="+", type=int, default=[1, 8], help="sub-env counts")
+    p.add_argument("--steps", type=int, default=200, help="timed vector steps per variant, over all rounds")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds (the median is reported)")
+    p.add_argument("--backends", nargs="+", choices=list(BACKEND_COLUMNS), default=list(BACKEND_COLUMNS),
+                   help="encoder backends of the latent env")
+    p.add_argument("--threads", type=int, default=1, help="torch / onnxruntime threads in the main process")
     p.add_argument("--seed", type=int, default=0, help="seed")
-    args = p.parse_args()
-    torch.set_num_threads(args.threads)
+    p.add_argument("--no-write", action="store_true", help="print the rows only (smoke runs)")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)  # the onnxruntime session takes the same count
     rows = []
     for task in args.tasks:
         ckpt = default_checkpoint(task)
         for n in args.num_envs:
-            raw = gym.make_vec(task_id(task), num_envs=n, vectorization_mode="sync")
-            ms_raw = _time_vec(raw, args.steps, args.seed)
-            raw.close()
-            lat = make_latent_vec_env(task, n, checkpoint=ckpt, vectorization_mode="sync")
-            ms_lat = _time_vec(lat, args.steps, args.seed)
-            lat.close()
-            rows.append({"task": task, "num_envs": n, "raw_ms_per_step": ms_raw, "tcwm_ms_per_step": ms_lat,
-                         "overhead_ms_per_env_step": (ms_lat - ms_raw) / n, "ratio": ms_lat / ms_raw,
-                         **stamp(args.seed, steps=args.steps, threads=args.threads, vectorization="sync",
-                                 checkpoint=ckpt.name)})
+            variants = {"raw": gym.make_vec(task_id(task), num_envs=n, vectorization_mode="sync")}
+            for backend in args.backends:
+                variants[backend] = make_latent_vec_env(task, n, checkpoint=ckpt, vectorization_mode="sync",
+                                                        encoder_backend=backend)
+            ms = time_variants(variants, args.steps, args.rounds, args.seed)
+            for venv in variants.values():
+                venv.close()
+            rows.append({**overhead_row(task, n, ms, args.backends),
+                         **stamp(args.seed, steps=args.steps, rounds=args.rounds, threads=args.threads,
+                                 vectorization="sync", checkpoint=ckpt.name)})
             print(rows[-1], flush=True)
-    write_results("wrapper_overhead", rows, "Latent-wrapper overhead (ms per vector step)",
-                  notes="raw = TCWMTask-* (simulate + render); tcwm = the same behind TCWMVectorObservationWrapper "
-                        "(+ frozen EfficientNet-Lite0 + projection, one batched call).")
+    if not args.no_write:
+        write_results("wrapper_overhead", rows, "Latent-wrapper overhead (ms per vector step), both encoder backends",
+                      notes="raw = TCWMTask-* (simulate + render); torch / ort = the same behind "
+                            "TCWMVectorObservationWrapper (+ frozen EfficientNet-Lite0 + projection, one batched "
+                            "call) with the torch or the onnxruntime encoder backend; medians of interleaved rounds.")
+    return rows
 
 
 if __name__ == "__main__":

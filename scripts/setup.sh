@@ -29,5 +29,9 @@ fi
 python -m pip install -q --upgrade pip
 # torch first and pinned: an unpinned resolver pick would pull a multi-GB CUDA build.
 python -m pip install -q "torch==2.13.0"
+# The test extra brings the optional backends the suite exercises (onnxruntime, transformers,
+# tensorboard) at versions that keep numpy 1.26.4, which robosuite 1.5.2 needs.
 python -m pip install -q -e ".[test]"
+# Fail here, not in a test, if a resolver pick ever breaks a pin (e.g. a numpy 2 dependency).
+python -m pip check
 echo "[setup] ready: $(python -c 'import tcwm_gym, torch; print("tcwm-gym", tcwm_gym.__version__, "torch", torch.__version__)')"

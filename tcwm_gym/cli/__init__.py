@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
-    except (TCWMError, ValueError, FileNotFoundError) as exc:
+    except (TCWMError, ValueError, FileNotFoundError, ImportError) as exc:  # ImportError: a missing optional extra
         print(f"tcwm {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

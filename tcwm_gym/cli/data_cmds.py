@@ -14,6 +14,7 @@ __all__ = ["register"]
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the data subcommands to the ``tcwm`` parser."""
     from tcwm_gym.data.collect import CollectConfig
+    from tcwm_gym.encoders.onnx_backend import BACKENDS
     from tcwm_gym.tasks import task_names
 
     p = sub.add_parser("tasks", help="list the nine tasks with their dimensions and data recipe")
@@ -34,9 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("path", help="dataset .h5 file")
     p.add_argument("--encoder", default="efficientnet-lite0", help="encoder id (see `tcwm encoders`)")
     p.add_argument("--encoder-path", default=None, help="local weights file/folder for the encoder")
+    p.add_argument("--backend", choices=BACKENDS, default="torch",
+                   help="runtime of the encoder: torch, or onnxruntime (same tokens to ~1e-5, faster on CPU)")
     p.add_argument("--out", default=None, help="cache path (default: <dataset>.<encoder>.emb.h5)")
     p.add_argument("--batch-size", type=int, default=64, help="frames per encoder call")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own)")
+    p.add_argument("--threads", type=int, default=None, help="encoder threads, torch and onnxruntime alike (default: torch's own)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_embed)
 
@@ -95,14 +98,11 @@ def cmd_embed(args: argparse.Namespace) -> int:
     import torch
 
     from tcwm_gym.data.embed import embed_dataset
-    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.encoders import load_encoder, weights_kwargs
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    kwargs = {}
-    if args.encoder_path:  # DINOv2 takes a folder, EfficientNet a weights file
-        kwargs = {"path" if args.encoder.startswith("dinov2") else "weights_path": args.encoder_path}
-    encoder = load_encoder(args.encoder, **kwargs)
+    encoder = load_encoder(args.encoder, backend=args.backend, **weights_kwargs(args.encoder, args.encoder_path))
     out = embed_dataset(args.path, encoder, out=args.out, batch_size=args.batch_size, progress=not args.no_progress)
     print(json.dumps({"path": str(out), "encoder": encoder.info.to_dict()}))
     return 0

@@ -143,6 +143,10 @@ class FrozenEncoder(nn.Module, abc.ABC):
     """
 
     info: EncoderInfo
+    backend = "torch"
+    """Which runtime computes the tokens (see :mod:`tcwm_gym.encoders.onnx_backend`)."""
+    memory_format = torch.channels_last
+    """Layout of the prepared batch; channels-last is what oneDNN's CPU convolutions want."""
 
     def __init__(self, info: EncoderInfo) -> None:
         super().__init__()
@@ -189,7 +193,7 @@ class FrozenEncoder(nn.Module, abc.ABC):
         x = t.permute(0, 3, 1, 2).float()
         x = resize_batch(x, size or self.info.input_size)
         x = self.normalize(x)
-        return x.contiguous(memory_format=torch.channels_last)
+        return x.contiguous(memory_format=self.memory_format)
 
     def encode(self, frames: Any) -> torch.Tensor:
         """Encode uint8 RGB frames into patch tokens.

@@ -23,14 +23,18 @@ Example (on a machine that has the weights)::
 from __future__ import annotations
 
 import importlib.util
+import json
 import logging
 import os
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import torch
 from torch import nn
 
 from tcwm_gym.encoders.base import EncoderInfo, FrozenEncoder, sha256_prefix
+from tcwm_gym.errors import WeightsNotFoundError
 
 __all__ = ["DINOV2_VARIANTS", "Dinov2Encoder", "describe_dinov2", "load_dinov2", "weights_howto"]
 
@@ -48,6 +52,7 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 PREPROCESSING = "resize bilinear to {size}, /255, ImageNet mean/std"
 HF_WEIGHT_FILES = ("model.safetensors", "pytorch_model.bin")
+HF_MODEL_TYPES = ("dinov2", "dinov2_with_registers")
 
 
 def _variant(name: str) -> tuple[str, str, int]:
@@ -143,10 +148,58 @@ class Dinov2Encoder(FrozenEncoder):
         return self.backbone.forward_features(x)["x_norm_patchtokens"]
 
 
+@contextmanager
+def _quiet_transformers() -> Iterator[None]:
+    """Silence transformers' per-load progress bar and load report (errors still raise)."""
+    from transformers.utils import logging as hf_logging
+
+    verbosity, bar = hf_logging.get_verbosity(), hf_logging.is_progress_bar_enabled()
+    hf_logging.set_verbosity_error()
+    hf_logging.disable_progress_bar()
+    try:
+        yield
+    finally:
+        hf_logging.set_verbosity(verbosity)
+        if bar:
+            hf_logging.enable_progress_bar()
+
+
 def _load_hf(source: str | Path, cache_dir: str | None = None) -> nn.Module:
     from transformers import AutoModel  # optional dependency, imported lazily
 
-    return AutoModel.from_pretrained(str(source), local_files_only=True, cache_dir=cache_dir)
+    with _quiet_transformers():
+        model, loading = AutoModel.from_pretrained(str(source), local_files_only=True, cache_dir=cache_dir,
+                                                   output_loading_info=True)
+    # transformers fills weights missing from the file with random values and only logs it:
+    # a frozen encoder built that way would silently give meaningless tokens.
+    missing = list(loading.get("missing_keys") or []) + list(loading.get("mismatched_keys") or [])
+    if missing:
+        raise ValueError(f"{len(missing)} tensors are missing or mis-shaped in the weights file (e.g. {missing[0]})")
+    return model
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]
+
+
+def _load_hf_folder(path: Path, name: str) -> nn.Module:
+    """Load a local snapshot folder, turning every way it can be broken into one clear error."""
+    try:
+        model_type = json.loads((path / "config.json").read_text()).get("model_type")
+    except (OSError, ValueError, AttributeError):
+        raise WeightsNotFoundError(
+            f"DINOv2 folder {path}: config.json is not a JSON object; {weights_howto(name)}"
+        ) from None
+    if model_type not in HF_MODEL_TYPES:
+        what = f"a {model_type!r} model" if model_type else "a config.json without model_type"
+        raise WeightsNotFoundError(f"DINOv2 folder {path} holds {what}, not DINOv2; {weights_howto(name)}")
+    try:
+        return _load_hf(path)
+    except Exception as exc:  # noqa: BLE001 - transformers/safetensors raise many types for a bad file
+        raise WeightsNotFoundError(
+            f"DINOv2 folder {path} could not be loaded ({_first_line(exc)}); {weights_howto(name)}"
+        ) from None
 
 
 def _hub_dir(hub_dir: str | os.PathLike | None) -> Path:
@@ -181,7 +234,8 @@ def _from_folder(path: Path, name: str, hub_dir: str | os.PathLike | None = None
                 f"loading the DINOv2 folder {path} needs transformers: run `pip install transformers` "
                 "(or `pip install tcwm-gym[dinov2]`)"
             )
-        return _load_hf(path), "hf", f"{path.name}/{weight_file.name} (sha256 {sha256_prefix(weight_file)})"
+        model = _load_hf_folder(path, name)
+        return model, "hf", f"{path.name}/{weight_file.name} (sha256 {sha256_prefix(weight_file)})"
     if (path / "hubconf.py").is_file():
         model = _load_hub(path, hub_name, hub_dir)
         digest = sha256_prefix(_hub_checkpoint(hub_name, hub_dir))
@@ -198,7 +252,7 @@ def _from_caches(
     if _has_transformers():
         try:
             return _load_hf(hf_id, hf_cache_dir), "hf", f"{hf_id} (HF cache)"
-        except (OSError, ValueError) as err:  # not in the cache: try the next place
+        except (OSError, ValueError) as err:  # not in (or broken in) the cache: try the next place
             log.debug("DINOv2 not in the Hugging Face cache: %s", err)
     repo_dir = _hub_dir(hub_dir) / "facebookresearch_dinov2_main"
     if repo_dir.is_dir() and _hub_checkpoint(hub_name, hub_dir).is_file():
@@ -225,7 +279,8 @@ def load_dinov2(
         hub_dir: torch.hub directory to search instead of ``torch.hub.get_dir()``.
 
     Raises:
-        FileNotFoundError: if no weights are found (the message says how to get them).
+        FileNotFoundError: if no weights are found, or a folder's are unreadable
+            (:class:`~tcwm_gym.errors.WeightsNotFoundError`; the message says how to get them).
         ImportError: if ``path`` is a Hugging Face folder but transformers is missing.
         ValueError: for an unknown variant or an input size not a multiple of 14.
     """

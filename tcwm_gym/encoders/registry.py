@@ -7,14 +7,17 @@ import re
 from typing import Any, Callable, Mapping
 
 from tcwm_gym.encoders.base import EncoderInfo, FrozenEncoder
+from tcwm_gym.encoders.onnx_backend import BACKENDS, check_backend, with_backend
 
 __all__ = [
+    "BACKENDS",
     "ENCODERS",
     "DEFAULT_ENCODER",
     "encoder_names",
     "load_encoder",
     "describe_encoder",
     "load_encoder_from_info",
+    "weights_kwargs",
 ]
 
 DEFAULT_ENCODER = "efficientnet-lite0"
@@ -36,6 +39,7 @@ ENCODERS: dict[str, tuple[str, str]] = {
     ),
 }
 _WEIGHT_KWARGS = ("weights_path", "path")
+_NOT_DESCRIBED = _WEIGHT_KWARGS + ("backend",)
 
 
 def encoder_names() -> list[str]:
@@ -56,20 +60,39 @@ def _with_name(name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     return {"name": name.lower(), **kwargs} if name.lower().startswith("dinov2") else kwargs
 
 
-def load_encoder(name: str = DEFAULT_ENCODER, **kwargs: Any) -> FrozenEncoder:
+def weights_kwargs(name: str, location: str | None) -> dict[str, Any]:
+    """The loader keyword for a local weights location: DINOv2 takes a folder (``path=``),
+    EfficientNet-Lite0 a file (``weights_path=``); ``{}`` when ``location`` is None.
+
+    Raises:
+        ValueError: a location for the ``random`` encoder, which has no weights.
+    """
+    if not location:
+        return {}
+    key = name.lower()
+    if key == "random":
+        raise ValueError("the random encoder has no weights file; drop the encoder path")
+    return {"path" if key.startswith("dinov2") else "weights_path": str(location)}
+
+
+def load_encoder(name: str = DEFAULT_ENCODER, backend: str = "torch", **kwargs: Any) -> FrozenEncoder:
     """Build a frozen encoder by name.
 
     Args:
         name: one of :func:`encoder_names` (case-insensitive).
+        backend: ``"torch"`` (default) or ``"onnxruntime"`` (the same network exported to
+            ONNX once and cached; faster on CPU, same tokens to ~1e-5).
         **kwargs: passed to the loader, e.g. ``layer="stride16", input_size=64`` for
             ``efficientnet-lite0``, ``path=DIR`` for ``dinov2-vits14``, ``dim=..., seed=...``
             for ``random``.
 
     Raises:
-        ValueError: for an unknown name (the message lists the valid ones).
+        ValueError: for an unknown name or backend (the message lists the valid ones).
         FileNotFoundError: if the encoder's weights are missing (the message says how to get them).
+        ImportError: ``backend="onnxruntime"`` without onnxruntime installed (the message says how).
     """
-    return _resolve(name, 0)(**_with_name(name, kwargs))
+    check_backend(backend)
+    return with_backend(_resolve(name, 0)(**_with_name(name, kwargs)), backend)
 
 
 def describe_encoder(name: str = DEFAULT_ENCODER, **kwargs: Any) -> EncoderInfo:
@@ -78,7 +101,7 @@ def describe_encoder(name: str = DEFAULT_ENCODER, **kwargs: Any) -> EncoderInfo:
     Takes the same arguments as :func:`load_encoder`; weight locations are ignored and
     ``weights`` names the expected file rather than a measured hash.
     """
-    kw = {k: v for k, v in kwargs.items() if k not in _WEIGHT_KWARGS}
+    kw = {k: v for k, v in kwargs.items() if k not in _NOT_DESCRIBED}
     return _resolve(name, 1)(**_with_name(name, kw))
 
 
@@ -87,7 +110,8 @@ def load_encoder_from_info(info: EncoderInfo | Mapping[str, Any], **kwargs: Any)
 
     Args:
         info: an :class:`EncoderInfo` or its :meth:`~EncoderInfo.to_dict`.
-        **kwargs: weight locations (``weights_path=`` / ``path=``) for this machine.
+        **kwargs: weight locations (``weights_path=`` / ``path=``) for this machine and
+            ``backend=`` (see :func:`load_encoder`).
 
     Raises:
         ValueError: if the rebuilt encoder's token shape differs from the stored one.

@@ -5,12 +5,13 @@
 model from ``checkpoint=`` or the task's default checkpoint
 (``tcwm_gym/assets/checkpoints/<task>.safetensors``, built by ``tcwm build-default TASK``),
 refuse a checkpoint trained for another task, and share one loaded model per
-``(checkpoint, device)`` within the process.
+``(checkpoint, device, encoder backend)`` within the process.
 
 Example:
     >>> import gymnasium as gym, tcwm_gym                                  # doctest: +SKIP
     >>> env = gym.make("TCWM-Wall-v0", checkpoint="runs/wall/best.safetensors",
     ...                latent="task", history=3)                            # doctest: +SKIP
+    >>> env = gym.make("TCWM-Wall-v0", encoder_backend="onnxruntime")      # doctest: +SKIP
     >>> venv = make_latent_vec_env("wall", 4, checkpoint="runs/wall/best.safetensors",
     ...                            vectorization_mode="async")              # doctest: +SKIP
 """
@@ -35,7 +36,7 @@ __all__ = ["make_latent_vec_env_entry", "CHECKPOINT_DIR_ENV", "default_checkpoin
 
 log = logging.getLogger(__name__)
 
-_CACHE: dict[tuple[str, int, int, str], "TCWMWorldModel"] = {}
+_CACHE: dict[tuple[str, int, int, str, str, str], "TCWMWorldModel"] = {}
 _LOCK = threading.Lock()
 
 
@@ -70,22 +71,40 @@ def _check_task(trained_for: str, task: str | None, where: str) -> None:
 
 
 def resolve_world_model(world_model: "TCWMWorldModel | str | Path | None", task: str | None,
-                        device: str = "cpu") -> "TCWMWorldModel":
+                        device: str = "cpu", encoder_backend: str | None = None,
+                        encoder_path: str | Path | None = None) -> "TCWMWorldModel":
     """A loaded world model for ``task`` from a model, a checkpoint path or the default.
 
-    Loaded checkpoints are cached per (resolved path, file mtime and size, device), so many
-    envs in one process share one model (it is used for inference only).
+    Loaded checkpoints are cached per (resolved path, file mtime and size, device, encoder
+    backend and weights location), so many envs in one process share one model (it is used
+    for inference only).
+
+    Args:
+        world_model: a loaded model, a checkpoint path, or ``None`` for the task's default.
+        task: the task the model must have been trained for (``None``: not checked).
+        device: torch device of the model.
+        encoder_backend: ``"torch"`` or ``"onnxruntime"`` for the frozen encoder; ``None``
+            keeps a given model's encoder and loads checkpoints with torch.
+        encoder_path: local weights of the checkpoint's encoder (a DINOv2 folder or an
+            EfficientNet ``.pth``), when not in its default place.
 
     Raises:
         FileNotFoundError: ``world_model=None`` and the task has no default checkpoint.
         ValueError: the model was trained for another task.
         CheckpointError: a missing, corrupt or encoder-mismatched checkpoint.
     """
+    from tcwm_gym.encoders import load_encoder_from_info, weights_kwargs
+    from tcwm_gym.encoders.onnx_backend import check_backend, with_backend
     from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
+    from tcwm_gym.world_model.checkpoint import read_header
 
+    backend = check_backend(encoder_backend) if encoder_backend is not None else None
     if isinstance(world_model, TCWMWorldModel):
         _check_task(world_model.task, task, "(given model)")
-        return world_model
+        if world_model.encoder is None or backend is None or world_model.encoder.backend == backend:
+            return world_model
+        return TCWMWorldModel(world_model.model, world_model.header, with_backend(world_model.encoder, backend),
+                              world_model.visual_decoder)
     if world_model is None:
         if task is None:
             raise ValueError("no task to find a default checkpoint for; pass checkpoint=PATH")
@@ -98,13 +117,19 @@ def resolve_world_model(world_model: "TCWMWorldModel | str | Path | None", task:
     else:
         path = Path(world_model).expanduser()
     path = path.resolve()
-    _check_task(checkpoint_task(path), task, str(path))
+    header = read_header(path)
+    _check_task(str(header["task"]), task, str(path))
     stat = path.stat()
-    key = (str(path), stat.st_mtime_ns, stat.st_size, str(device))
+    backend = backend or "torch"
+    key = (str(path), stat.st_mtime_ns, stat.st_size, str(device), backend, str(encoder_path or ""))
     with _LOCK:
         if key not in _CACHE:
-            log.info("loading world model %s on %s", path, device)
-            _CACHE[key] = load_world_model(path, device=device)
+            log.info("loading world model %s on %s (encoder backend %s)", path, device, backend)
+            weights = weights_kwargs(str(header["encoder"]["name"]), encoder_path and str(encoder_path))
+            # The encoder is built here, not through load_world_model's **encoder_kwargs: its
+            # first parameter is called ``path``, which DINOv2's weights keyword would collide with.
+            encoder = load_encoder_from_info(header["encoder"], backend=backend, **weights)
+            _CACHE[key] = load_world_model(path, encoder=encoder, device=device)
         return _CACHE[key]
 
 
@@ -139,8 +164,8 @@ def _image_size(wm: "TCWMWorldModel", image_size: int | None) -> int | None:
 
 def make_latent_env(task: str, checkpoint: str | Path | None = None, latent: str = "pooled", history: int = 1,
                     image_size: int | None = None, max_episode_steps: int | None = None,
-                    render_mode: str | None = None, device: str = "cpu",
-                    **task_kwargs: Any) -> "TCWMObservationWrapper":
+                    render_mode: str | None = None, device: str = "cpu", encoder_backend: str | None = None,
+                    encoder_path: str | Path | None = None, **task_kwargs: Any) -> "TCWMObservationWrapper":
     """``TaskEnv`` + ``TCWMObservationWrapper`` (the ``TCWM-<Name>-v0`` envs).
 
     Args:
@@ -152,30 +177,39 @@ def make_latent_env(task: str, checkpoint: str | Path | None = None, latent: str
         max_episode_steps: truncation step (default: the task's ``max_steps``).
         render_mode: ``None`` or ``"rgb_array"``.
         device: torch device of the world model.
+        encoder_backend: ``"torch"`` (default) or ``"onnxruntime"`` (faster on CPU, same latents to ~1e-5).
+        encoder_path: local weights of the checkpoint's encoder (e.g. a DINOv2 folder).
         **task_kwargs: task constructor options.
     """
     from tcwm_gym.envs.latent_wrapper import TCWMObservationWrapper
     from tcwm_gym.envs.task_env import TaskEnv
 
-    wm = resolve_world_model(checkpoint, task, device=device)
+    wm = resolve_world_model(checkpoint, task, device=device, encoder_backend=encoder_backend,
+                             encoder_path=encoder_path)
     env = TaskEnv(task, image_size=_image_size(wm, image_size), max_episode_steps=max_episode_steps,
                   render_mode=render_mode, **task_kwargs)
     return TCWMObservationWrapper(env, wm, latent=latent, history=history)
 
 
 def make_planning_env(task: str, checkpoint: str | Path | None = None, image_size: int | None = None,
-                      device: str = "cpu", **kwargs: Any) -> "TCWMPlanningEnv":
-    """A :class:`TCWMPlanningEnv` (the ``TCWM-<Name>-Goal-v0`` envs); ``kwargs`` go to its constructor."""
+                      device: str = "cpu", encoder_backend: str | None = None,
+                      encoder_path: str | Path | None = None, **kwargs: Any) -> "TCWMPlanningEnv":
+    """A :class:`TCWMPlanningEnv` (the ``TCWM-<Name>-Goal-v0`` envs); ``kwargs`` go to its constructor.
+
+    ``encoder_backend`` and ``encoder_path`` are as in :func:`make_latent_env`.
+    """
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
 
-    wm = resolve_world_model(checkpoint, task, device=device)
+    wm = resolve_world_model(checkpoint, task, device=device, encoder_backend=encoder_backend,
+                             encoder_path=encoder_path)
     return TCWMPlanningEnv(task, wm, image_size=_image_size(wm, image_size), **kwargs)
 
 
 def make_latent_vec_env(task_or_id: str, num_envs: int, checkpoint: str | Path | None = None,
                         vectorization_mode: str = "sync", latent: str = "pooled", history: int = 1,
                         image_size: int | None = None, vector_kwargs: dict[str, Any] | None = None,
-                        device: str = "cpu", **env_kwargs: Any) -> "TCWMVectorObservationWrapper":
+                        device: str = "cpu", encoder_backend: str | None = None,
+                        encoder_path: str | Path | None = None, **env_kwargs: Any) -> "TCWMVectorObservationWrapper":
     """``num_envs`` TaskEnvs in a vector env, encoded in one batch in this process.
 
     Args:
@@ -189,6 +223,8 @@ def make_latent_vec_env(task_or_id: str, num_envs: int, checkpoint: str | Path |
         image_size: frame size (default: the checkpoint's recorded image size).
         vector_kwargs: extra ``gym.make_vec`` vector options.
         device: torch device of the world model.
+        encoder_backend: ``"torch"`` (default) or ``"onnxruntime"`` for the batched encoder call.
+        encoder_path: local weights of the checkpoint's encoder (e.g. a DINOv2 folder).
         **env_kwargs: :class:`TaskEnv` options (``max_episode_steps``, task options).
 
     Example:
@@ -199,7 +235,8 @@ def make_latent_vec_env(task_or_id: str, num_envs: int, checkpoint: str | Path |
     from tcwm_gym.envs.registration import ENV_NAMES, register_envs
 
     task = task_from_id(task_or_id)
-    wm = resolve_world_model(checkpoint, task, device=device)
+    wm = resolve_world_model(checkpoint, task, device=device, encoder_backend=encoder_backend,
+                             encoder_path=encoder_path)
     vkw = dict(vector_kwargs or {})
     if vectorization_mode == "async":
         vkw.setdefault("context", "forkserver")

@@ -83,10 +83,11 @@ def _check_pixel_space(space: gym.Space, wm: TCWMWorldModel, what: str) -> None:
         )
 
 
-def _resolve(world_model: TCWMWorldModel | str | Path | None, task: str | None, device: str) -> TCWMWorldModel:
+def _resolve(world_model: TCWMWorldModel | str | Path | None, task: str | None, device: str,
+             encoder_backend: str | None) -> TCWMWorldModel:
     from tcwm_gym.envs.factory import resolve_world_model  # lazy: factory imports this module
 
-    return resolve_world_model(world_model, task, device=device)
+    return resolve_world_model(world_model, task, device=device, encoder_backend=encoder_backend)
 
 
 class TCWMObservationWrapper(gym.ObservationWrapper):
@@ -99,6 +100,8 @@ class TCWMObservationWrapper(gym.ObservationWrapper):
         latent: ``"pooled"`` | ``"flat"`` | ``"task"`` (see the module docstring).
         history: number of latents stacked into one observation (``>= 1``).
         device: torch device when the model is loaded here.
+        encoder_backend: ``"torch"`` or ``"onnxruntime"`` for the frozen encoder (``None``:
+            a given model's own, torch for a checkpoint).
 
     Raises:
         ValueError: bad options, a checkpoint of another task, or a model without z^s for
@@ -106,12 +109,13 @@ class TCWMObservationWrapper(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, world_model: TCWMWorldModel | str | Path | None = None,
-                 latent: LatentMode = "pooled", history: int = 1, device: str = "cpu") -> None:
+                 latent: LatentMode = "pooled", history: int = 1, device: str = "cpu",
+                 encoder_backend: str | None = None) -> None:
         super().__init__(env)
         if int(history) < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         task = getattr(getattr(env.unwrapped, "task", None), "spec", None)
-        self.wm = _resolve(world_model, task.name if task is not None else None, device)
+        self.wm = _resolve(world_model, task.name if task is not None else None, device, encoder_backend)
         _check_pixel_space(env.observation_space, self.wm, type(self).__name__)
         self.latent = latent
         self.history = int(history)
@@ -154,16 +158,18 @@ class TCWMVectorObservationWrapper(VectorObservationWrapper):
             resets (by ``reset()`` or by autoreset).
         task: the sub-envs' task id, checked against the model when given.
         device: torch device when the model is loaded here.
+        encoder_backend: ``"torch"`` or ``"onnxruntime"`` (as in :class:`TCWMObservationWrapper`).
     """
 
     def __init__(self, env: VectorEnv, world_model: TCWMWorldModel | str | Path | None, latent: LatentMode = "pooled",
-                 history: int = 1, task: str | None = None, device: str = "cpu") -> None:
+                 history: int = 1, task: str | None = None, device: str = "cpu",
+                 encoder_backend: str | None = None) -> None:
         super().__init__(env)
         if world_model is None and task is None:
             raise ValueError("TCWMVectorObservationWrapper needs world_model= (or task= for its default checkpoint)")
         if int(history) < 1:
             raise ValueError(f"history must be >= 1, got {history}")
-        self.wm = _resolve(world_model, task, device)
+        self.wm = _resolve(world_model, task, device, encoder_backend)
         _check_pixel_space(env.single_observation_space, self.wm, type(self).__name__)
         self.latent = latent
         self.history = int(history)

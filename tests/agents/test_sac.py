@@ -45,3 +45,37 @@ def test_cli(tmp_path, wall_checkpoint, capsys):
                  "--batch-size", "8", "--eval-every", "25", "--eval-episodes", "1", "--max-episode-steps", "10",
                  "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["obs"] == "state"
+
+
+def test_tensorboard_logs_losses_and_evaluations(tmp_path, wall_checkpoint):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb = tmp_path / "tb"
+    train_sac(_cfg(tmp_path, wall_checkpoint[0], "state", total_steps=40, eval_every=20, tensorboard=str(tb)))
+    runs = [p for p in tb.iterdir() if p.is_dir()]
+    assert [p.name for p in runs] == ["sac-wall-state-s0_1"]
+    tags = EventAccumulator(str(runs[0])).Reload().Tags()["scalars"]
+    assert {"eval/return_mean", "eval/return_std", "train/critic_loss", "train/actor_loss"} <= set(tags)
+
+
+def test_tensorboard_missing_is_one_clear_line(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "tensorboard" else real(name, *a))
+    assert main(["--task", "wall", "--obs", "state", "--tensorboard", str(tmp_path / "tb"),
+                 "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("agents.sac: error: --tensorboard needs the tensorboard package: "
+                   "run `pip install 'tcwm-gym[tensorboard]'`")
+    assert not (tmp_path / "out").exists()  # refused before anything was built
+
+
+def test_embedding_observation_on_onnxruntime(tmp_path, wall_checkpoint, monkeypatch):
+    pytest.importorskip("onnxruntime")
+    monkeypatch.setenv("TCWM_CACHE_DIR", str(tmp_path / "cache"))
+    env = make_env(_cfg(tmp_path, wall_checkpoint[0], "embedding", encoder_backend="onnxruntime"))
+    assert env.encoder.backend == "onnxruntime"
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (320,) and obs.dtype == np.float32
