@@ -33,6 +33,8 @@ class DefaultRecipe:
     """Peak AdamW learning rate."""
     batch_size: int = 64
     """Windows per batch."""
+    vis_steps: int = 1500
+    """Steps of the visualisation-only pixel decoder."""
     frameskip: int = 5
     """Env steps per model step."""
     workers: int = 1
@@ -94,10 +96,19 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     data, cache = prepare_default_data(task, work_dir, seed, progress, **recipe_overrides)
     recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
     run = Path(work_dir) / task / "run"
+    cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
+                      batch_size=recipe.batch_size, threads=1, vis_steps=recipe.vis_steps,
+                      resume=(run / "train_state.pt").exists())
     if not (run / "best.safetensors").exists() or not (run / "best.json").exists():
-        cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
-                          batch_size=recipe.batch_size, threads=1, resume=(run / "train_state.pt").exists())
         train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
+    elif "visual_decoder" not in read_checkpoint(run / "best.safetensors")[1] and recipe.vis_steps > 0:
+        # A finished run whose pictures were never fitted (trained with --vis-steps 0).
+        from tcwm_gym.world_model.visual import train_visual_decoder
+
+        head = read_checkpoint(run / "best.safetensors")[1]
+        ckpts = [run / n for n in ("last.safetensors", "best.safetensors")]
+        train_visual_decoder(ckpts, data, cache, head["train"]["train_episodes"], steps=recipe.vis_steps, seed=seed,
+                             progress=progress)
     metrics = evaluate(run / "best.safetensors", data, out_dir=run / "eval", progress=progress)
     weights, head = read_checkpoint(run / "best.safetensors")
     head.pop("format", None)
