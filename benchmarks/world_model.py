@@ -6,7 +6,7 @@ Usage::
 
 For every (task, variant, seed) it trains one model on the same dataset and token cache
 with the same optimiser-step budget (the recipe's learning rate and batch), evaluates it on
-the held-out episodes (``tcwm_gym.world_model.evaluate``) and writes one row with the steps
+the held-out episodes (``tcwm_gym.evaluation.evaluate``) and writes one row with the steps
 actually done. Finished rows are kept per budget and skipped when the script is re-run, and
 an interrupted training resumes, so the benchmark can be stopped at any time. Outputs:
 ``benchmarks/results/world_model.{csv,md}`` (per run), ``world_model_summary.{csv,md}``
@@ -50,7 +50,7 @@ def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
 
 def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict:
     """Train + evaluate one model; reuses a finished run's metrics."""
-    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
 
     out = run_dir / task / f"{variant}-s{seed}"

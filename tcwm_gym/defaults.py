@@ -90,7 +90,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     """
     from tcwm_gym.envs.factory import default_checkpoint
     from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
-    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
 
     data, cache = prepare_default_data(task, work_dir, seed, progress, **recipe_overrides)
@@ -103,7 +103,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
         train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
     elif "visual_decoder" not in read_checkpoint(run / "best.safetensors")[1] and recipe.vis_steps > 0:
         # A finished run whose pictures were never fitted (trained with --vis-steps 0).
-        from tcwm_gym.world_model.visual import train_visual_decoder
+        from tcwm_gym.evaluation.visual import train_visual_decoder
 
         head = read_checkpoint(run / "best.safetensors")[1]
         ckpts = [run / n for n in ("last.safetensors", "best.safetensors")]

@@ -58,7 +58,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from tcwm_gym.data.collect import CollectConfig, collect
     from tcwm_gym.data.embed import embed_dataset, embedding_path
     from tcwm_gym.encoders import load_encoder
-    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
 
     os.environ.setdefault("MPLBACKEND", "Agg")

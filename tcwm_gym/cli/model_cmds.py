@@ -83,7 +83,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from tcwm_gym.world_model.evaluate import evaluate
+    from tcwm_gym.evaluation.evaluate import evaluate
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     metrics = evaluate(args.checkpoint, args.dataset, cache=args.cache, out_dir=args.out, horizons=args.horizons,

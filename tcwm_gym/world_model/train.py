@@ -394,7 +394,7 @@ def train(cfg: TrainConfig, model_overrides: dict[str, Any] | None = None, progr
     summary = trainer.fit(progress=progress)
     summary["world_size"] = trainer.dist.world_size
     if cfg.vis_steps > 0 and trainer.step >= trainer.total_steps and trainer.main:
-        from tcwm_gym.world_model.visual import train_visual_decoder
+        from tcwm_gym.evaluation.visual import train_visual_decoder
 
         ckpts = [trainer.out / n for n in ("last.safetensors", "best.safetensors") if (trainer.out / n).exists()]
         summary.update(train_visual_decoder(ckpts, cfg.dataset, trainer.cache.path, trainer.train_idx.tolist(),

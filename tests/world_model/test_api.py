@@ -11,7 +11,7 @@ from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model import load_world_model
 from tcwm_gym.world_model.heads import VisualDecoder
 from tcwm_gym.world_model.train import TrainConfig, train
-from tcwm_gym.world_model.visual import visual_loss
+from tcwm_gym.evaluation.visual import visual_loss
 
 SMALL = dict(num_hist=2, frameskip=2, d_z=16, d_s=4, pred_depth=1, pred_heads=2, pred_mlp_dim=32,
              proprio_emb_dim=4, action_emb_dim=4)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tcwm_gym.world_model.eval_metrics import latent_utilisation, latent_variance, normalized_mse, psnr, ssim
-from tcwm_gym.world_model.probes import RidgeProbe, cv_probe, episode_folds, heldout_probe, r2_score, rmse
+from tcwm_gym.evaluation.metrics import latent_utilisation, latent_variance, normalized_mse, psnr, ssim
+from tcwm_gym.evaluation.probes import RidgeProbe, cv_probe, episode_folds, heldout_probe, r2_score, rmse
 
 
 def test_ridge_recovers_a_linear_map_and_not_noise():

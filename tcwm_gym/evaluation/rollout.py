@@ -22,9 +22,9 @@ from tqdm.auto import tqdm
 from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache
 from tcwm_gym.world_model.api import TCWMWorldModel
-from tcwm_gym.world_model.eval_metrics import psnr, ssim
+from tcwm_gym.evaluation.metrics import psnr, ssim
 from tcwm_gym.world_model.heads import VisualDecoder
-from tcwm_gym.world_model.visual import resize_frames
+from tcwm_gym.evaluation.visual import resize_frames
 
 __all__ = ["FrameSet", "ValidationPass", "episode_targets", "encode_episode", "can_decode_images"]
 

@@ -15,8 +15,8 @@ from tcwm_gym.data.embed import EmbeddingCache, embed_dataset
 from tcwm_gym.encoders import load_encoder
 from tcwm_gym.world_model import load_world_model
 from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
-from tcwm_gym.world_model.eval_metrics import latent_variance
-from tcwm_gym.world_model.evaluate import evaluate, select_windows
+from tcwm_gym.evaluation.metrics import latent_variance
+from tcwm_gym.evaluation.evaluate import evaluate, select_windows
 from tcwm_gym.world_model.train import TrainConfig, train
 from tcwm_gym.world_model.windows import group_actions, load_episodes
 
@@ -98,7 +98,7 @@ def test_summary_reports_the_partial_alignment_check(run):
 
 
 def test_partial_alignment_without_a_split_is_nan():
-    from tcwm_gym.world_model.evaluate import partial_alignment
+    from tcwm_gym.evaluation.evaluate import partial_alignment
 
     a4 = partial_alignment({"z": {"proprio": {"r2": 0.9, "dims": 16}}})
     assert a4["z_s_dims"] == a4["z_c_dims"] == 0 and math.isnan(a4["z_s_r2"]) and math.isnan(a4["z_c_r2_per_dim"])

@@ -32,11 +32,11 @@ from tqdm.auto import tqdm
 
 from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache, embedding_path
-from tcwm_gym.world_model import figures as figs
+from tcwm_gym.evaluation import figures as figs
 from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
-from tcwm_gym.world_model.eval_metrics import latent_utilisation
-from tcwm_gym.world_model.eval_rollout import FrameSet, ValidationPass, encode_episode, episode_targets
-from tcwm_gym.world_model.probes import ALPHA, FOLDS, RidgeProbe, cv_probe, heldout_probe, r2_score, rmse
+from tcwm_gym.evaluation.metrics import latent_utilisation
+from tcwm_gym.evaluation.rollout import FrameSet, ValidationPass, encode_episode, episode_targets
+from tcwm_gym.evaluation.probes import ALPHA, FOLDS, RidgeProbe, cv_probe, heldout_probe, r2_score, rmse
 from tcwm_gym.atomic import write_text_atomic
 
 __all__ = ["evaluate", "select_windows", "partial_alignment"]
