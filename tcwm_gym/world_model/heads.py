@@ -95,6 +95,10 @@ class AlignmentHeads(nn.Module):
 
     * ``"group"``: an L2,1 penalty ``lam * sum_j ||W_g[:, j]||_2`` applied by a proximal step
       after every optimiser step (:meth:`prox_step`), which sets whole columns exactly to zero.
+      InfoNCE on cosine similarity does not see the scale of ``g_phi``, so a bare penalty would
+      only shrink all of ``W_g`` towards zero together; the step therefore puts ``W_g`` back to
+      its initial Frobenius norm afterwards, which turns the penalty into a competition between
+      columns (the L2,1 norm at a fixed L2 norm is smallest when few columns carry it).
     * ``"l1"``: an elementwise L1 penalty added to the loss (rarely zeroes a whole column).
     * ``"slice"``: ``g_phi`` reads only the first ``d_s`` dims (the official code's fixed split).
     """
@@ -106,6 +110,8 @@ class AlignmentHeads(nn.Module):
         self.select, self.d_z, self.d_s = select, d_z, d_s
         self.g = nn.Linear(d_s if select == "slice" else d_z, d_s)
         self.h = _mlp(proprio_dim, d_s, hidden)
+        # Not saved: only the training-time prox step reads it, and a run rebuilds it from the seeded init.
+        self.register_buffer("g_norm", self.g.weight.detach().norm().clone(), persistent=False)
 
     def project(self, z: Tensor) -> Tensor:
         """``g_phi(z)``: ``(..., d_z) -> (..., d_s)``."""
@@ -125,13 +131,17 @@ class AlignmentHeads(nn.Module):
         """Group soft-threshold of the columns of ``W_g`` (``select="group"`` only; no-op otherwise).
 
         ``W[:, j] <- W[:, j] * max(0, 1 - step_size / ||W[:, j]||)``: the proximal operator of
-        ``step_size * sum_j ||W[:, j]||``, so a column the alignment does not keep pulling on goes to 0.
+        ``step_size * sum_j ||W[:, j]||``, so a column the alignment does not keep pulling on goes
+        to 0; then ``W`` is rescaled to its initial Frobenius norm (zero columns stay zero).
         """
         if self.select != "group" or step_size <= 0:
             return
         w = self.g.weight
         norms = w.norm(dim=0, keepdim=True)
         w.mul_((1 - step_size / norms.clamp_min(1e-12)).clamp_min(0.0))
+        total = w.norm()
+        if total > 0:
+            w.mul_(self.g_norm / total)
 
     def relevance(self) -> Tensor:
         """Column norms of ``W_g`` over all ``d_z`` latent dims: how much each feeds ``g_phi``."""

@@ -91,12 +91,15 @@ def test_group_prox_step_is_the_column_soft_threshold():
     heads = AlignmentHeads(d_z=6, d_s=2, proprio_dim=3)
     with torch.no_grad():
         heads.g.weight.copy_(torch.tensor([[3.0, 0.1, 0.0, 1.0, 0.0, 0.2], [4.0, 0.0, 0.0, 0.0, 0.5, 0.0]]))
+    heads.g_norm.fill_(1.0)
     heads.prox_step(0.5)
     w = heads.g.weight.detach()
-    # Column norms 5, 0.1, 0, 1, 0.5, 0.2 shrink by 0.5: only columns 0 and 3 survive, direction kept.
-    torch.testing.assert_close(w[:, 0], torch.tensor([2.7, 3.6]))
-    torch.testing.assert_close(w[:, 3], torch.tensor([0.5, 0.0]))
-    assert (w[:, [1, 2, 4, 5]] == 0).all()
+    # Column norms 5, 0.1, 0, 1, 0.5, 0.2 shrink by 0.5: only columns 0 (4.5) and 3 (0.5) survive,
+    # directions kept; then W is rescaled to Frobenius norm 1.
+    scale = 1.0 / (4.5 ** 2 + 0.5 ** 2) ** 0.5
+    torch.testing.assert_close(w[:, 0], torch.tensor([2.7, 3.6]) * scale)
+    torch.testing.assert_close(w[:, 3], torch.tensor([0.5, 0.0]) * scale)
+    assert (w[:, [1, 2, 4, 5]] == 0).all() and float(w.norm()) == pytest.approx(1.0)
     l1 = AlignmentHeads(d_z=6, d_s=2, proprio_dim=3, select="l1")
     before = l1.g.weight.detach().clone()
     l1.prox_step(0.5)

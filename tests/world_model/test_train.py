@@ -89,7 +89,7 @@ def test_group_sparsity_zeroes_whole_columns(dot_dataset, tmp_path):
 
     ds, cache = dot_dataset
     zeros = {}
-    for select, l1_g in (("group", 30.0), ("l1", 1e-4)):
+    for select, l1_g in (("group", 60.0), ("l1", 1e-4)):
         out = tmp_path / select
         train(_cfg(ds, cache, out, steps=60, val_every=60, lr=3e-3), {**SMALL, "zs_select": select, "l1_g": l1_g},
               progress=False)
