@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     import torch
 
     import tcwm_gym  # noqa: F401
-    from tcwm_gym.envs.factory import default_checkpoint, make_latent_vec_env
+    from tcwm_gym.envs.factory import make_latent_vec_env
+    from tcwm_gym.envs.model_source import default_checkpoint
     from tcwm_gym.envs.registration import task_id
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -88,7 +88,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
 
     Each stage is skipped when its output already exists, so an interrupted build resumes.
     """
-    from tcwm_gym.envs.factory import default_checkpoint
+    from tcwm_gym.envs.model_source import default_checkpoint
     from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
     from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train

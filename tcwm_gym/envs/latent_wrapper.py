@@ -29,6 +29,7 @@ from gymnasium import spaces
 from gymnasium.vector import VectorEnv, VectorObservationWrapper
 from gymnasium.vector.utils import batch_space
 
+from tcwm_gym.envs.model_source import resolve_world_model
 from tcwm_gym.world_model.api import TCWMWorldModel
 
 __all__ = ["LATENT_MODES", "latent_feature_dim", "select_latent", "TCWMObservationWrapper",
@@ -83,13 +84,6 @@ def _check_pixel_space(space: gym.Space, wm: TCWMWorldModel, what: str) -> None:
         )
 
 
-def _resolve(world_model: TCWMWorldModel | str | Path | None, task: str | None, device: str,
-             encoder_backend: str | None) -> TCWMWorldModel:
-    from tcwm_gym.envs.factory import resolve_world_model  # lazy: factory imports this module
-
-    return resolve_world_model(world_model, task, device=device, encoder_backend=encoder_backend)
-
-
 class TCWMObservationWrapper(gym.ObservationWrapper):
     """Emit TC-WM latents instead of frames (one encoder call per step).
 
@@ -115,7 +109,8 @@ class TCWMObservationWrapper(gym.ObservationWrapper):
         if int(history) < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         task = getattr(getattr(env.unwrapped, "task", None), "spec", None)
-        self.wm = _resolve(world_model, task.name if task is not None else None, device, encoder_backend)
+        self.wm = resolve_world_model(world_model, task.name if task is not None else None, device=device,
+                                      encoder_backend=encoder_backend)
         _check_pixel_space(env.observation_space, self.wm, type(self).__name__)
         self.latent = latent
         self.history = int(history)
@@ -169,7 +164,7 @@ class TCWMVectorObservationWrapper(VectorObservationWrapper):
             raise ValueError("TCWMVectorObservationWrapper needs world_model= (or task= for its default checkpoint)")
         if int(history) < 1:
             raise ValueError(f"history must be >= 1, got {history}")
-        self.wm = _resolve(world_model, task, device, encoder_backend)
+        self.wm = resolve_world_model(world_model, task, device=device, encoder_backend=encoder_backend)
         _check_pixel_space(env.single_observation_space, self.wm, type(self).__name__)
         self.latent = latent
         self.history = int(history)

@@ -49,9 +49,9 @@ import torch
 from gymnasium import spaces
 from torch import Tensor
 
-from tcwm_gym.envs.factory import resolve_world_model
 from tcwm_gym.envs.goal_sources import (CALIBRATION_FRACTION, CALIBRATION_SEEDS, calibrate_threshold, dataset_step,
                                         render_state, sample_unreached_goal)
+from tcwm_gym.envs.model_source import resolve_world_model
 from tcwm_gym.envs.task_env import TaskEnv
 from tcwm_gym.tasks.base import Task
 from tcwm_gym.world_model.api import TCWMWorldModel

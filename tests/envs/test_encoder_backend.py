@@ -9,8 +9,9 @@ from gymnasium.utils.env_checker import check_env
 
 import tcwm_gym  # noqa: F401  (registers the ids)
 from tcwm_gym.encoders.onnx_backend import CACHE_DIR_ENV
-from tcwm_gym.envs.factory import make_latent_vec_env, make_planning_env, resolve_world_model
+from tcwm_gym.envs.factory import make_latent_vec_env, make_planning_env
 from tcwm_gym.envs.latent_wrapper import TCWMObservationWrapper, TCWMVectorObservationWrapper
+from tcwm_gym.envs.model_source import resolve_world_model
 from tcwm_gym.envs.task_env import TaskEnv
 
 pytest.importorskip("onnxruntime")

@@ -10,8 +10,9 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from wall_checkpoint import build_wall_checkpoint
 
-from tcwm_gym.envs.factory import make_latent_vec_env, resolve_world_model
+from tcwm_gym.envs.factory import make_latent_vec_env
 from tcwm_gym.envs.latent_wrapper import TCWMObservationWrapper, TCWMVectorObservationWrapper
+from tcwm_gym.envs.model_source import resolve_world_model
 from tcwm_gym.envs.task_env import TaskEnv
 from tcwm_gym.world_model.api import TCWMWorldModel
 

@@ -15,8 +15,9 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from wall_checkpoint import build_wall_checkpoint
 
 import tcwm_gym  # noqa: F401  (registers the ids)
-from tcwm_gym.envs.factory import CHECKPOINT_DIR_ENV, default_checkpoint, task_from_id
+from tcwm_gym.envs.factory import task_from_id
 from tcwm_gym.envs.latent_wrapper import TCWMObservationWrapper
+from tcwm_gym.envs.model_source import CHECKPOINT_DIR_ENV, default_checkpoint
 from tcwm_gym.envs.planning_env import TCWMPlanningEnv
 from tcwm_gym.envs.registration import ENV_NAMES, goal_id, latent_id, task_id
 from tcwm_gym.envs.task_env import TaskEnv
