@@ -62,7 +62,7 @@ def train_visual_decoder(
     lr: float = 2e-3,
     seed: int = 0,
     progress: bool = True,
-    fg_weight: float = 10.0,
+    fg_weight: float = 30.0,
 ) -> dict[str, float]:
     """Fit a :class:`VisualDecoder` and add it to each checkpoint in ``checkpoints``.
 

@@ -94,7 +94,7 @@ class TrainConfig:
     """`auto` (CUDA when available), `cpu` or `cuda[:k]`."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
-    vis_steps: int = 300
+    vis_steps: int = 1500
     """Steps of the visualisation-only pixel decoder trained after the model (0: none)."""
 
     def __post_init__(self) -> None:
