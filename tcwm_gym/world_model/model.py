@@ -340,9 +340,9 @@ class WorldModel(nn.Module):
             sp = heads.h(proprio.to(z).reshape(-1, self.proprio_dim))
             terms["align_nce"] = info_nce(zs, sp, cfg.tau)
             terms["l1_g"] = cfg.l1_g * heads.l1_penalty()
-            # The group penalty acts through the proximal step (sparsity_step), not the gradient.
-            sparse = terms["l1_g"] if cfg.zs_select == "l1" else terms["l1_g"].detach()
-            terms["align"] = terms["align_nce"] + sparse
+            # The group penalty acts through the proximal step (sparsity_step), not the loss: it is
+            # logged as l1_g but kept out of align / total, which stay comparable across its strength.
+            terms["align"] = terms["align_nce"] + (terms["l1_g"] if cfg.zs_select == "l1" else 0.0)
             total = total + cfg.lambda_align * terms["align"]
         if self.decoder is not None:
             # Target detached: the frozen tokens carry no gradient anyway, and a live W_p s^p target

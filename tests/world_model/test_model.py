@@ -49,12 +49,15 @@ def test_terms_present_and_finite(method):
 def test_total_is_weighted_sum():
     model = make(lambda_align=0.3, lambda_rec=0.7, lambda_sdyn=2.0, l1_g=1e-2)
     _, t = model.loss(make_batch())
-    assert t["align"] == pytest.approx(t["align_nce"] + t["l1_g"], rel=1e-5)
+    # group (default): the penalty is logged, applied by the prox step, and not part of the loss.
+    assert t["align"] == pytest.approx(t["align_nce"], rel=1e-5)
     assert t["l1_g"] == pytest.approx(1e-2 * float(model.align_heads.g.weight.detach().norm(dim=0).sum()), rel=1e-5)
     assert t["total"] == pytest.approx(t["z_dyn"] + 2.0 * t["s_dyn"] + 0.3 * t["align"] + 0.7 * t["rec"], rel=1e-5)
-    l1 = make(zs_select="l1", l1_g=1e-2)
+    l1 = make(zs_select="l1", l1_g=1e-2, lambda_align=0.3, lambda_rec=0.7, lambda_sdyn=2.0)
     _, t = l1.loss(make_batch())
     assert t["l1_g"] == pytest.approx(1e-2 * float(l1.align_heads.g.weight.detach().abs().sum()), rel=1e-5)
+    assert t["align"] == pytest.approx(t["align_nce"] + t["l1_g"], rel=1e-5)
+    assert t["total"] == pytest.approx(t["z_dyn"] + 2.0 * t["s_dyn"] + 0.3 * t["align"] + 0.7 * t["rec"], rel=1e-5)
 
 
 def test_group_penalty_acts_by_the_prox_step_not_the_gradient():
