@@ -24,7 +24,7 @@ def test_build_default_end_to_end(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_demo_end_to_end(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--episodes", "8", "--steps", "4",
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--episodes", "8", "--steps", "4", "--vis-steps", "4",
                  "--plan-episodes", "1"]) == 0
     res = json.loads((tmp_path / "demo" / "demo_result.json").read_text())
     assert 0.0 <= res["cem"]["success_rate"] <= 1.0 and (tmp_path / "demo" / "plan" / "episodes.png").exists()

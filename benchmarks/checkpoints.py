@@ -1,0 +1,80 @@
+"""The shipped default checkpoints against the world-model targets, read from their headers.
+
+Usage::
+
+    python -m benchmarks.checkpoints
+
+Every shipped checkpoint (``tcwm_gym/assets/checkpoints/<task>.safetensors``, built by
+``tcwm build-default``) carries its recipe, its training provenance (steps, minutes, threads,
+load, commit, date, dataset size) and its held-out metrics (``tcwm eval`` on the validation
+episodes). This script collects them into ``results/checkpoints.{csv,md}`` with one column per
+target of the world-model issue, so the README's checkpoint table has a row to point at.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import write_results
+
+TARGETS: dict[str, tuple[float, float, float, float]] = {
+    "navigation": (0.10, 0.35, 0.95, 0.85),
+    "pushing": (0.10, 0.35, 0.95, 0.85),
+    "dmc": (0.25, 0.60, 0.85, 0.60),
+    "manipulation": (0.25, 0.60, 0.85, 0.60),
+}
+"""Per task family: latent NMSE h=1 / h=5 at most, proprio R² from the predicted latent h=1 / h=5 at least."""
+
+COLUMNS = ["task", "episodes", "frames", "train_windows", "steps", "minutes", "threads", "load1", "lr",
+           "nmse_h1", "nmse_h5", "r2_h1", "r2_h5", "targets", "meets", "zs_dims", "d_z", "a4_zs_r2", "a4_zc_r2",
+           "a4_zs_r2_per_dim", "a4_zc_r2_per_dim", "size_mb", "commit", "date"]
+
+
+def row_of(path: Path) -> dict[str, Any]:
+    """One table row from a shipped checkpoint's header."""
+    from tcwm_gym.tasks.registry import task_spec
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    head = read_header(path)
+    tr, held = head.get("train", {}), head.get("metrics", {}).get("heldout", {})
+    size = tr.get("dataset_size", {})
+    a4 = held.get("a4_partial_alignment", {})
+    fam = task_spec(head["task"]).family
+    t = TARGETS.get(fam, (math.nan,) * 4)
+    vals = [held.get(k, math.nan) for k in ("latent_nmse_h1", "latent_nmse_h5", "state_r2_proprio_h1",
+                                            "state_r2_proprio_h5")]
+    vals = [math.nan if v is None else float(v) for v in vals]
+    meets = vals[0] <= t[0] and vals[1] <= t[1] and vals[2] >= t[2] and vals[3] >= t[3]
+    return {"task": head["task"], "episodes": size.get("episodes", head.get("recipe", {}).get("episodes")),
+            "frames": size.get("frames"), "train_windows": size.get("train_windows"), "steps": tr.get("step"),
+            "minutes": tr.get("minutes"), "threads": tr.get("threads"), "load1": tr.get("load1"), "lr": tr.get("lr"),
+            "nmse_h1": vals[0], "nmse_h5": vals[1], "r2_h1": vals[2], "r2_h5": vals[3],
+            "targets": f"<={t[0]} / <={t[1]} / >={t[2]} / >={t[3]}", "meets": bool(meets),
+            "zs_dims": len(head.get("task_dims", [])), "d_z": head.get("model", {}).get("d_z"),
+            "a4_zs_r2": a4.get("z_s_r2"), "a4_zc_r2": a4.get("z_c_r2"),
+            "a4_zs_r2_per_dim": a4.get("z_s_r2_per_dim"), "a4_zc_r2_per_dim": a4.get("z_c_r2_per_dim"),
+            "size_mb": round(path.stat().st_size / 2**20, 2), "commit": tr.get("commit"), "date": tr.get("date")}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--dir", default=None, help="checkpoint folder (default: the package's assets/checkpoints)")
+    args = p.parse_args()
+    from tcwm_gym.tasks import TASKS
+
+    folder = Path(args.dir) if args.dir else Path(__file__).resolve().parent.parent / "tcwm_gym/assets/checkpoints"
+    rows = [row_of(folder / f"{t}.safetensors") for t in TASKS if (folder / f"{t}.safetensors").exists()]
+    write_results("checkpoints", rows, "Shipped default checkpoints (held-out episodes, from their headers)",
+                  columns=COLUMNS,
+                  notes="nmse = open-loop latent MSE / latent variance at h model steps; r2 = R² of a proprio probe "
+                        "fitted on encoded training latents, applied to predicted latents; targets = NMSE h1 / h5 "
+                        "at most, R² h1 / h5 at least; zs_dims = the z^s block selected (of d_z); a4 = ridge R² of "
+                        "z^s / z^c -> proprio, 5 folds by episode. Rows without steps/commit predate the step "
+                        "budget (headers of the old trainer).")
+
+
+if __name__ == "__main__":
+    main()

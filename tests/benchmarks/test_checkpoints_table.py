@@ -1,0 +1,38 @@
+"""Checkpoint table: one row per shipped header, targets judged per task family."""
+
+from __future__ import annotations
+
+import math
+
+from benchmarks.checkpoints import TARGETS, row_of
+from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
+
+
+def _with_heldout(src, dst, **metrics):
+    weights, head = read_checkpoint(src)
+    head.pop("format", None)
+    head["metrics"] = {"heldout": metrics}
+    save_checkpoint(dst, weights, head)
+    return dst
+
+
+def test_row_reads_provenance_and_judges_targets(wall_checkpoint, tmp_path):
+    ckpt, _ = wall_checkpoint
+    good = _with_heldout(ckpt, tmp_path / "good.safetensors", latent_nmse_h1=0.05, latent_nmse_h5=0.2,
+                         state_r2_proprio_h1=0.99, state_r2_proprio_h5=0.9,
+                         a4_partial_alignment={"z_s_r2": 0.8, "z_c_r2": 0.5, "z_s_r2_per_dim": 0.2,
+                                               "z_c_r2_per_dim": 0.04})
+    row = row_of(good)
+    assert row["task"] == "wall" and row["meets"] and row["steps"] == 4 and row["episodes"] == 5
+    assert row["zs_dims"] == len(read_checkpoint(good)[1]["task_dims"]) and row["a4_zs_r2"] == 0.8
+    assert row["commit"] and row["date"] and row["size_mb"] > 0
+    bad = _with_heldout(ckpt, tmp_path / "bad.safetensors", latent_nmse_h1=0.05, latent_nmse_h5=0.5,
+                        state_r2_proprio_h1=0.99, state_r2_proprio_h5=0.9)
+    assert not row_of(bad)["meets"]  # h=5 error above the navigation target 0.35
+
+
+def test_missing_metrics_never_meet_the_targets(wall_checkpoint):
+    ckpt, _ = wall_checkpoint
+    row = row_of(ckpt)
+    assert math.isnan(row["nmse_h1"]) and not row["meets"]
+    assert set(TARGETS) == {"navigation", "pushing", "dmc", "manipulation"}
