@@ -27,14 +27,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("eval", help="held-out evaluation of a checkpoint: rollout error, probes, figures")
+    p = sub.add_parser("eval", help="held-out evaluation of a checkpoint: rollout error, probes, the paper's checks, figures")
     p.add_argument("checkpoint", help="checkpoint .safetensors")
     p.add_argument("dataset", help="the dataset it was trained on (validation episodes are used)")
     p.add_argument("--cache", default=None, help="token cache (default: <dataset>.<encoder>.emb.h5)")
     p.add_argument("--out", default=None, help="output folder (default: <checkpoint dir>/eval)")
     p.add_argument("--horizons", type=int, default=10, help="open-loop horizons 1..K (model steps)")
     p.add_argument("--max-windows", type=int, default=256, help="validation windows evaluated")
-    p.add_argument("--seed", type=int, default=0, help="seed of the window sample")
+    p.add_argument("--seed", type=int, default=0, help="seed of the window, probe and check samples and perturbations")
+    p.add_argument("--robustness", action="store_true",
+                   help="also roll out from noisy / colour-jittered input frames (loads the checkpoint's encoder)")
+    p.add_argument("--no-figures", action="store_true", help="write metrics.json and the CSVs only")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_eval)
 
@@ -87,7 +90,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     metrics = evaluate(args.checkpoint, args.dataset, cache=args.cache, out_dir=args.out, horizons=args.horizons,
-                       max_windows=args.max_windows, seed=args.seed, progress=not args.no_progress)
+                       max_windows=args.max_windows, seed=args.seed, progress=not args.no_progress,
+                       figures=not args.no_figures, robustness=args.robustness)
     print(json.dumps({k: metrics[k] for k in ("out_dir", "summary") if k in metrics}, default=str))
     return 0
 

@@ -1,11 +1,13 @@
 """Held-out evaluation of trained world models (``tcwm eval``).
 
-Modules:
+Modules, in the order :func:`~tcwm_gym.evaluation.evaluate.evaluate` (all of ``tcwm eval``) uses them:
 
-* ``evaluate``: :func:`~tcwm_gym.evaluation.evaluate.evaluate`, the whole of ``tcwm eval``;
+* ``heldout``: the validation episodes, probe-training frames and rollout windows scored;
 * ``rollout``: the validation pass (encode held-out episodes, roll the model out open loop);
 * ``metrics`` / ``probes``: normalised latent error, SSIM / PSNR, utilisation; ridge probes;
-* ``figures``: the PNG figures;
+* ``checks``: the paper's assumption checks A1 (sensitivity), A2 (geometry), A4 (partial alignment);
+* ``perturb`` / ``robustness``: pixel noise and colour jitter, and the rollouts re-run under them;
+* ``report`` / ``figures`` / ``check_figures``: the CSV / JSON files and the PNG figures;
 * ``visual``: training of the visualisation-only pixel decoder (called by ``tcwm train``).
 
 Names are imported lazily, so importing one module does not import the others.

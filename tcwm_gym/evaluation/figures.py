@@ -1,5 +1,8 @@
 """PNG figures of ``tcwm eval``: rollout strip, rollout error, training curves, latent spread.
 
+(The figures of the assumption checks and of the robustness check are in
+:mod:`tcwm_gym.evaluation.check_figures`.)
+
 Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Agg canvas, so
 nothing here touches pyplot's global state or needs a display, and each PNG is written
 atomically (temp file + rename).
@@ -15,10 +18,11 @@ from typing import Any, Sequence
 import numpy as np
 from tcwm_gym.atomic import atomic_path
 
-__all__ = ["rollout_strip", "rollout_error", "training_curves", "latent_std"]
+__all__ = ["new_figure", "save_figure", "rollout_strip", "rollout_error", "training_curves", "latent_std"]
 
 
-def _figure(w: float, h: float) -> Any:
+def new_figure(w: float, h: float) -> Any:
+    """A ``w x h`` inch figure on its own Agg canvas (no pyplot state, no display)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -27,7 +31,8 @@ def _figure(w: float, h: float) -> Any:
     return fig
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: Path) -> Path:
+    """Write ``fig`` as a PNG atomically (temp file + rename); returns ``path``."""
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
@@ -56,7 +61,7 @@ def rollout_strip(path: Path, truth: Sequence[np.ndarray], decoded: Sequence[np.
         for c in range(len(frames) if frames is not None else 0):
             f = _fit(frames[c], size)
             mosaic[gap + r * cell : gap + r * cell + size, gap + c * cell : gap + c * cell + size] = f
-    fig = _figure(0.75 * cols + 1.2, 0.8 * max(1, len(rows)) + 0.7)
+    fig = new_figure(0.75 * cols + 1.2, 0.8 * max(1, len(rows)) + 0.7)
     ax = fig.add_axes((0.1, 0.02, 0.88, 0.86))
     ax.imshow(mosaic, interpolation="nearest")
     ax.set_xticks([gap + c * cell + size / 2 for c in range(len(labels))], labels, fontsize=7)
@@ -70,7 +75,7 @@ def rollout_strip(path: Path, truth: Sequence[np.ndarray], decoded: Sequence[np.
             ax.text(gap + cell * cols / 2, gap + r * cell + size / 2, "no visual decoder in this checkpoint",
                     ha="center", va="center", fontsize=8)
     fig.suptitle("open-loop rollout: ground truth vs decoded prediction", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _fit(frame: np.ndarray, size: int) -> np.ndarray:
@@ -84,7 +89,7 @@ def _fit(frame: np.ndarray, size: int) -> np.ndarray:
 def rollout_error(path: Path, rollout: dict[str, Any]) -> Path:
     """Normalised latent MSE and probe R² of the predicted latents against the horizon."""
     h = np.asarray(rollout["horizon"])
-    fig = _figure(9.0, 3.4)
+    fig = new_figure(9.0, 3.4)
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(h, rollout["latent_nmse"], "o-", label="model")
     ax.plot(h, rollout["latent_nmse_copy_last"], "s--", color="gray", label="copy last frame")
@@ -100,7 +105,7 @@ def rollout_error(path: Path, rollout: dict[str, Any]) -> Path:
     ax.set_ylim(-0.2, 1.02)
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14, top=0.92, wspace=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def training_curves(path: Path, log_csv: Path) -> Path | None:
@@ -117,7 +122,7 @@ def training_curves(path: Path, log_csv: Path) -> Path | None:
         return None
     cols = min(3, len(terms))
     nrows = math.ceil(len(terms) / cols)
-    fig = _figure(3.6 * cols, 2.7 * nrows)
+    fig = new_figure(3.6 * cols, 2.7 * nrows)
     for i, term in enumerate(terms):
         ax = fig.add_subplot(nrows, cols, i + 1)
         for split, style in (("train", "-"), ("val", "o-")):
@@ -134,7 +139,7 @@ def training_curves(path: Path, log_csv: Path) -> Path | None:
         ax.set_xlabel("step", fontsize=8)
         ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.93, wspace=0.3, hspace=0.5)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _num(v: Any) -> float | None:
@@ -149,7 +154,7 @@ def latent_std(path: Path, std: np.ndarray, task_dims: np.ndarray | None = None,
     """Per-dimension std of the pooled validation latents, sorted (z^s dims marked)."""
     std = np.asarray(std, dtype=np.float64)
     order = np.argsort(std)[::-1]
-    fig = _figure(6.0, 3.2)
+    fig = new_figure(6.0, 3.2)
     ax = fig.add_subplot(1, 1, 1)
     x = np.arange(len(std))
     ax.semilogy(x, np.maximum(std[order], 1e-12), "-", color="C0", label="all dims")
@@ -161,4 +166,4 @@ def latent_std(path: Path, std: np.ndarray, task_dims: np.ndarray | None = None,
     ax.set_ylabel("std over validation frames")
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.15, top=0.95)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -9,11 +9,16 @@ A window starting at ``t`` in an episode of length ``L`` reaches horizon
 
 Episodes are streamed one at a time, so memory is bounded by one episode plus one batch of
 windows, whatever the dataset size.
+
+Rollout *targets* are always the latents of the cached (clean) tokens. The *history* the model
+starts from can instead be re-encoded from the episode's frames (``reencode=``), which is how
+the robustness check feeds it perturbed inputs (:mod:`tcwm_gym.evaluation.robustness`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -23,10 +28,15 @@ from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache
 from tcwm_gym.world_model.api import TCWMWorldModel
 from tcwm_gym.evaluation.metrics import psnr, ssim
-from tcwm_gym.world_model.heads import VisualDecoder
+from tcwm_gym.evaluation.probes import RidgeProbe, r2_score, rmse
 from tcwm_gym.evaluation.visual import resize_frames
+from tcwm_gym.world_model.heads import VisualDecoder
 
-__all__ = ["FrameSet", "ValidationPass", "episode_targets", "encode_episode", "can_decode_images"]
+__all__ = ["FrameSet", "ValidationPass", "Reencoder", "episode_targets", "encode_episode", "can_decode_images",
+           "rollout_table", "nanmean"]
+
+Reencoder = Callable[[int, np.ndarray, np.ndarray, np.ndarray], torch.Tensor]
+"""``(episode index, frame indices (M,), frames uint8 (M, H, W, 3), raw proprio (M, P)) -> latents (M, N, d)``."""
 
 ENCODE_CHUNK = 256
 ROLLOUT_BATCH = 64
@@ -92,12 +102,14 @@ class ValidationPass:
         horizons: K, the longest horizon (model steps).
         windows: ``{episode position: [(window id, start, reach), ...]}``.
         strip_ids: window ids whose frames are kept for the rollout strip.
+        reencode: when given, the history frames of every window are encoded from the
+            episode's frames by this function instead of taken from the cached tokens.
     """
 
     def __init__(self, wm: TCWMWorldModel, horizons: int, windows: dict[int, list[tuple[int, int, int]]],
-                 strip_ids: set[int]) -> None:
+                 strip_ids: set[int], reencode: Reencoder | None = None) -> None:
         self.wm, self.k = wm, int(horizons)
-        self.windows, self.strip_ids = windows, strip_ids
+        self.windows, self.strip_ids, self.reencode = windows, strip_ids, reencode
         self.h, self.fs = wm.cfg.num_hist, wm.frameskip
         self.decode = can_decode_images(wm)
         self.size = int(wm.header["visual_decoder"]["image_size"]) if self.decode else None
@@ -127,9 +139,20 @@ class ValidationPass:
             wins = self.windows.get(j, [])
             if wins:
                 rgb = ds.group(int(i))["obs/rgb"][()]
+                z_in = self._history_latents(z, rgb, ep["proprio"], wins, int(i))
                 for wid, t, reach in wins:
-                    self._add_window(wid, t, reach, z, ep["actions"], targets, rgb)
+                    self._add_window(wid, t, reach, z_in, z, ep["actions"], targets, rgb)
         self._flush()
+
+    def _history_latents(self, z: torch.Tensor, rgb: np.ndarray, proprio: np.ndarray,
+                         wins: list[tuple[int, int, int]], episode: int) -> torch.Tensor:
+        """Latents the windows start from: ``z`` itself, or with the history frames re-encoded."""
+        if self.reencode is None:
+            return z
+        idx = np.unique(np.concatenate([t + self.fs * np.arange(self.h) for _, t, _ in wins]))
+        z_in = z.clone()
+        z_in[torch.from_numpy(idx)] = self.reencode(episode, idx, rgb[idx], proprio[idx]).to(z.dtype)
+        return z_in
 
     def _moments(self, z: torch.Tensor, tokens: np.ndarray) -> None:
         zz = z.double().cpu().numpy()
@@ -167,13 +190,13 @@ class ValidationPass:
         return self.rec_sse / self.rec_count / self.token_var
 
     # -- windows -------------------------------------------------------------------------------
-    def _add_window(self, wid: int, t: int, reach: int, z: torch.Tensor, actions: np.ndarray,
+    def _add_window(self, wid: int, t: int, reach: int, z_in: torch.Tensor, z: torch.Tensor, actions: np.ndarray,
                     targets: dict[str, np.ndarray], rgb: np.ndarray) -> None:
         h, fs, k = self.h, self.fs, self.k
         last = t + fs * (h - 1)
         tgt = np.minimum(last + fs * np.arange(1, k + 1), len(z) - 1)  # clipped; masked beyond reach
         self.pending.append({
-            "id": wid, "reach": reach, "z_hist": z[t + fs * np.arange(h)], "z_true": z[tgt],
+            "id": wid, "reach": reach, "z_hist": z_in[t + fs * np.arange(h)], "z_true": z[tgt],
             "a_hist": _grouped(actions, t, fs, h - 1), "a_fut": _grouped(actions, last, fs, k),
             "targets": {g: v[tgt] for g, v in targets.items()}, "frames": rgb[np.r_[last, tgt]],
         })
@@ -226,3 +249,42 @@ class ValidationPass:
             order = np.argsort(out["id"])
             self._results = {k: v[order] for k, v in out.items()}
         return self._results
+
+
+def nanmean(x: Any) -> float:
+    """Mean of the finite entries (NaN when there are none, or for ``None``)."""
+    if x is None:
+        return float("nan")
+    x = np.asarray(x, dtype=np.float64)
+    return float(x[np.isfinite(x)].mean()) if np.isfinite(x).any() else float("nan")
+
+
+def rollout_table(val: ValidationPass, probes: dict[str, RidgeProbe]) -> dict[str, Any]:
+    """Per-horizon metrics of a finished pass over the windows that reach each horizon (NaN where none do).
+
+    ``state_r2`` / ``state_rmse`` apply each state probe (fitted on encoded training latents)
+    to the *predicted* pooled latents.
+    """
+    res, k = val.results(), val.k
+    nan = [float("nan")] * k
+    table: dict[str, Any] = {"horizon": list(range(1, k + 1)), "env_steps": [val.fs * h for h in range(1, k + 1)],
+                             "n_windows": [0] * k, "latent_nmse": list(nan), "latent_nmse_copy_last": list(nan),
+                             "state_r2": {g: list(nan) for g in probes}, "state_rmse": {g: list(nan) for g in probes},
+                             "ssim": list(nan), "psnr": list(nan), "ssim_ceiling": list(nan), "psnr_ceiling": list(nan)}
+    if not res:
+        return table
+    var = val.latent_var
+    for h in range(k):
+        m = res["mask"][:, h]
+        table["n_windows"][h] = int(m.sum())
+        if not m.any():
+            continue
+        table["latent_nmse"][h] = float(res["mse"][m, h].mean() / var)
+        table["latent_nmse_copy_last"][h] = float(res["mse_copy"][m, h].mean() / var)
+        for g, probe in probes.items():
+            pred, true = probe.predict(res["pred_pooled"][m, h]), res["t_" + g][m, h]
+            table["state_r2"][g][h] = r2_score(true, pred)
+            table["state_rmse"][g][h] = rmse(true, pred)
+        for key in ("ssim", "psnr", "ssim_ceiling", "psnr_ceiling"):
+            table[key][h] = nanmean(res[key][m, h])
+    return table

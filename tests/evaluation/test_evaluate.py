@@ -16,7 +16,8 @@ from tcwm_gym.encoders import load_encoder
 from tcwm_gym.world_model import load_world_model
 from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
 from tcwm_gym.evaluation.metrics import latent_variance
-from tcwm_gym.evaluation.evaluate import evaluate, select_windows
+from tcwm_gym.evaluation.evaluate import evaluate
+from tcwm_gym.evaluation.heldout import select_windows
 from tcwm_gym.world_model.train import TrainConfig, train
 from tcwm_gym.world_model.windows import group_actions, load_episodes
 
@@ -54,7 +55,8 @@ def _finite(x):
 
 def test_metrics_are_complete_and_finite_where_defined(run):
     _, _, _, ckpt, m = run
-    for key in ("episodes", "windows", "rollout", "probes", "latent", "reconstruction", "summary", "files", "out_dir"):
+    for key in ("episodes", "windows", "rollout", "probes", "checks", "latent", "reconstruction", "summary", "files",
+                "out_dir"):
         assert key in m
     r = m["rollout"]
     assert r["horizon"] == list(range(1, K + 1)) and r["env_steps"][0] == 2
@@ -98,7 +100,7 @@ def test_summary_reports_the_partial_alignment_check(run):
 
 
 def test_partial_alignment_without_a_split_is_nan():
-    from tcwm_gym.evaluation.evaluate import partial_alignment
+    from tcwm_gym.evaluation.checks import partial_alignment
 
     a4 = partial_alignment({"z": {"proprio": {"r2": 0.9, "dims": 16}}})
     assert a4["z_s_dims"] == a4["z_c_dims"] == 0 and math.isnan(a4["z_s_r2"]) and math.isnan(a4["z_c_r2_per_dim"])
@@ -147,7 +149,7 @@ def test_output_files(run):
     out = ckpt.parent / "eval"
     assert m["out_dir"] == str(out)
     names = ("metrics.json", "rollout.csv", "probes.csv", "rollout_strip.png", "rollout_error.png",
-             "training_curves.png", "latent_std.png")
+             "training_curves.png", "latent_std.png", "assumption_checks.png")
     for n in names:
         assert (out / n).stat().st_size > 0, n
     assert not list(out.glob("*.tmp"))
@@ -179,7 +181,9 @@ def test_deterministic_under_seed(run, tmp_path):
     b = evaluate(ckpt, path, out_dir=tmp_path / "b", **kw)
     for key in ("windows", "rollout", "probes", "latent", "reconstruction"):
         assert json.dumps(a[key]) == json.dumps(b[key])
+    assert json.dumps(a["checks"]) == json.dumps(b["checks"])
     assert not (tmp_path / "a" / "rollout_strip.png").exists() and (tmp_path / "a" / "metrics.json").exists()
+    assert not (tmp_path / "a" / "robustness.csv").exists() and "robustness" not in a
     lengths = np.array([24, 24])
     w3 = select_windows(lengths, 2, 2, 2, 8, np.random.default_rng(3))
     assert w3 == select_windows(lengths, 2, 2, 2, 8, np.random.default_rng(3))
@@ -211,9 +215,14 @@ def test_mismatches_raise_one_line_value_errors(run, tmp_path):
 def test_baselines_skip_what_they_do_not_define(run, method):
     root, path, cache, _, _ = run
     ckpt = _train(root, path, cache, method=method)
-    m = evaluate(ckpt, path, horizons=2, max_windows=8, progress=False, figures=method == "muzero")
+    m = evaluate(ckpt, path, horizons=2, max_windows=8, progress=False, figures=method == "muzero", robustness=True)
     assert math.isnan(m["reconstruction"]["embedding_nmse"])
     assert "z_s" not in m["probes"]["train_to_val"] and "tokens" in m["probes"]["train_to_val"]
+    # A1 / A2 compare any latent with the frozen embedding; A4 needs a z^s block
+    assert _finite(m["checks"]["a1_sensitivity"]["median"]) and _finite(m["checks"]["a2_geometry"]["spearman"])
+    assert math.isnan(m["checks"]["a4_partial_alignment"]["z_s_r2"]) and m["probes"]["z_s_source"] == "none"
+    change = m["robustness"]["relative_change"]["noise"]
+    assert _finite(change["latent_nmse"]) and _finite(change["ssim"]) == (method == "dinowm")
     assert _finite(m["rollout"]["latent_nmse"][0]) and _finite(m["latent"]["effective_rank"])
     # dinowm decodes its (joint-embedding) latent; muzero has no embedding read-out
     assert _finite(m["rollout"]["ssim"][0]) == (method == "dinowm")
