@@ -8,6 +8,11 @@ labelled in every output), ``strict`` has no simulator feedback and harder goals
 the simulator as the model, :mod:`agents.oracle`), ``ldp`` (latent diffusion planning) or
 ``random`` (uniform random actions, the chance baseline).
 
+``--perturb noise|jitter`` corrupts every observed frame before the model encodes it (the
+paper's test-time perturbations: Gaussian pixel noise sigma 0.1, or colour jitter); goals stay
+clean and success is still the simulator's test, so the drop in success is what the corrupted
+observations cost the planner.
+
 Episode ``k`` uses seed ``seed + k`` for its start and goal. The planners' own noise (CEM
 samples, random actions) comes from a separate stream mixed from that episode seed and
 ``agent_seed`` (default: the checkpoint's training seed), so runs on two model seeds never
@@ -86,10 +91,12 @@ class PlanEvalConfig:
     agent_seed: int | None = None
     """Seed of the planner's own noise (CEM samples, random actions), mixed with each episode seed;
     None: the checkpoint's training seed."""
+    perturb: Literal["none", "noise", "jitter"] = "none"
+    """Perturbation of every observed frame before encoding (goal frames stay clean)."""
     plan_history: bool = False
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
-    """Output folder (default: <checkpoint dir>/plan-<protocol>-<planner>)."""
+    """Output folder (default: <checkpoint dir>/plan-<protocol>-<planner>[-<perturb>])."""
     strip_episodes: int = 3
     """Episodes drawn in episodes.png."""
     threads: int = 1
@@ -197,10 +204,11 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     wm = load_world_model(cfg.checkpoint)
     st = resolve_protocol(cfg, wm.task, wm.frameskip, task_spec(wm.task).max_steps)
     run_seed = int(cfg.agent_seed if cfg.agent_seed is not None else wm.header.get("train", {}).get("seed", 0))
-    out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{st.protocol}-{cfg.planner}")
+    suffix = "" if cfg.perturb == "none" else f"-{cfg.perturb}"
+    out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{st.protocol}-{cfg.planner}{suffix}")
     out.mkdir(parents=True, exist_ok=True)
     goal_options = _goal_options(cfg, st, wm)
-    env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps)
+    env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb)
     agent = _make_agent(cfg, st, wm, env, run_seed)
     rows, strips = [], []
     desc = f"plan {st.protocol} {cfg.planner} {wm.task}"
@@ -210,6 +218,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
         if k < cfg.strip_episodes:
             strips.append(ep)
         rows.append({"protocol": st.protocol, "planner": cfg.planner, "sim_feedback": _feedback(cfg, st),
+                     "perturb": cfg.perturb,
                      **{key: v for key, v in ep.items() if key not in ("frames", "goal_frame")}})
     env.close()
     summary = _summary(rows, cfg, st, wm, run_seed)
@@ -229,7 +238,7 @@ def _summary(rows: list[dict[str, Any]], cfg: PlanEvalConfig, st: ProtocolSettin
     n, wins = len(rows), sum(bool(r["success"]) for r in rows)
     low, high = wilson_interval(wins, n)
     return {"task": wm.task, "method": wm.method, "planner": cfg.planner, "protocol": st.protocol,
-            "goal_source": st.goal_source, "sim_feedback": _feedback(cfg, st),
+            "goal_source": st.goal_source, "sim_feedback": _feedback(cfg, st), "perturb": cfg.perturb,
             "episodes": n, "successes": wins, "success_rate": wins / n, "success_ci95": [low, high],
             "success_at_start": sum(bool(r["success_at_start"]) for r in rows),
             "final_latent_distance": float(np.mean([r["final_latent_distance"] for r in rows])),

@@ -20,6 +20,10 @@ Goals come from ``reset(options=...)``:
 seed's start, e.g. the first state of a dataset segment. The goal's raw proprio is kept as
 :attr:`TCWMPlanningEnv.goal_proprio` for the planners' proprio cost term.
 
+``perturb="noise"|"jitter"`` corrupts every *observed* frame before it is encoded (the paper's
+test-time perturbations, :mod:`tcwm_gym.evaluation.perturb`; seeded from the episode seed), while
+goal frames stay clean: a noisy camera, a clean goal image.
+
 ``distance_threshold=None`` calibrates the latent threshold once, at the first reset
 (:func:`~tcwm_gym.envs.goal_sources.calibrate_threshold`: 10 % of a typical start-to-start distance).
 
@@ -53,12 +57,14 @@ from tcwm_gym.envs.goal_sources import (CALIBRATION_FRACTION, CALIBRATION_SEEDS,
                                         render_state, sample_unreached_goal)
 from tcwm_gym.envs.model_source import resolve_world_model
 from tcwm_gym.envs.task_env import TaskEnv
+from tcwm_gym.evaluation.perturb import FramePerturber
 from tcwm_gym.tasks.base import Task
 from tcwm_gym.world_model.api import TCWMWorldModel
 
 __all__ = ["TCWMPlanningEnv", "CALIBRATION_SEEDS", "CALIBRATION_FRACTION"]
 
 _GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset", "start_state"}
+_PERTURB_STREAM = 0x9E77  # mixed with the episode seed: the perturbation never replays the task's stream
 
 
 def _goal_env_base() -> type:
@@ -85,6 +91,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         max_episode_steps: truncation step (env steps; model steps in dream mode).
         render_mode: ``None`` or ``"rgb_array"``.
         device: torch device when the model is loaded here.
+        perturb: ``None`` / ``"none"``, ``"noise"`` or ``"jitter"`` applied to observed frames.
         **task_kwargs: task constructor options.
     """
 
@@ -94,7 +101,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
                  image_size: int | None = None, reward_type: str = "dense",
                  distance_threshold: float | None = None, dream: bool = False,
                  max_episode_steps: int | None = None, render_mode: str | None = None,
-                 device: str = "cpu", **task_kwargs: Any) -> None:
+                 device: str = "cpu", perturb: str | None = None, **task_kwargs: Any) -> None:
         if reward_type not in ("dense", "sparse"):
             raise ValueError(f"reward_type must be 'dense' or 'sparse', got {reward_type!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -112,6 +119,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
             raise ValueError(f"{spec.name} (proprio {spec.proprio_dim}, action {spec.action_dim}) does not match "
                              f"the world model's {self.wm.header['proprio_dim']}/{self.wm.action_dim}")
         self.reward_type, self.dream, self.render_mode = reward_type, bool(dream), render_mode
+        self.perturb = FramePerturber(perturb)
         fs = self.wm.frameskip
         default_steps = math.ceil(spec.max_steps / fs) if self.dream else spec.max_steps
         self.max_episode_steps = int(max_episode_steps if max_episode_steps is not None else default_steps)
@@ -236,12 +244,13 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         if self._threshold is None:
             self._threshold = calibrate_threshold(self.task, self.wm)
         task_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
+        self.perturb.reseed([task_seed, _PERTURB_STREAM])
         obs, _ = self._env.reset(seed=task_seed)
         if "start_state" in options:  # e.g. the first state of a dataset segment (DINO-WM's dset goals)
             self.task.set_state(np.asarray(options["start_state"], dtype=np.float64))
             obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
         self._set_goal(options)
-        self._zs, self._acts, self._steps = [self._encode(obs["pixels"], obs["proprio"])], [], 0
+        self._zs, self._acts, self._steps = [self._encode(self.perturb(obs["pixels"]), obs["proprio"])], [], 0
         ag = self._pooled(self._zs[-1])
         info = self._info(ag, {}, sim_terminated=False)
         return self._obs(ag), info
@@ -259,7 +268,7 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         else:
             obs, task_reward, terminated, _, sim_info = self._env.step(a)
             sim_info = dict(sim_info, task_reward=task_reward)
-            self._push([self._encode(obs["pixels"], obs["proprio"])], [a])
+            self._push([self._encode(self.perturb(obs["pixels"]), obs["proprio"])], [a])
         self._steps += 1
         ag = self._pooled(self._zs[-1])
         info = self._info(ag, sim_info, sim_terminated=bool(terminated))

@@ -23,7 +23,7 @@ Example:
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 
@@ -86,7 +86,8 @@ class FramePerturber:
 
     Args:
         kind: ``"none"`` / ``None``, ``"noise"`` or ``"jitter"``.
-        seed: seed of the stream; :meth:`reseed` restarts it (e.g. at every episode reset).
+        seed: seed of the stream (an int or a sequence of ints); :meth:`reseed` restarts it
+            (e.g. at every episode reset).
 
     Example:
         >>> import numpy as np
@@ -96,7 +97,7 @@ class FramePerturber:
         True
     """
 
-    def __init__(self, kind: str | None, seed: int = 0) -> None:
+    def __init__(self, kind: str | None, seed: int | Sequence[int] = 0) -> None:
         self.kind = check_perturbation(kind)
         self.reseed(seed)
 
@@ -105,9 +106,9 @@ class FramePerturber:
         """Whether frames are changed at all."""
         return self.kind != "none"
 
-    def reseed(self, seed: int) -> None:
+    def reseed(self, seed: int | Sequence[int]) -> None:
         """Restart the stream from ``seed``."""
-        self._rng = np.random.default_rng(int(seed))
+        self._rng = np.random.default_rng(seed)
 
     def __call__(self, frames: np.ndarray) -> np.ndarray:
         """The perturbed frame(s); the input is returned untouched when the kind is ``"none"``."""

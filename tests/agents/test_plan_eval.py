@@ -138,3 +138,22 @@ def test_summary_carries_a_wilson_interval(tmp_path, wall_checkpoint):
     s = run_plan_eval(cfg, progress=False)
     assert s["success_ci95"] == list(wilson_interval(s["successes"], 3))
     assert json.loads((tmp_path / "w" / "summary.json").read_text())["success_ci95"] == s["success_ci95"]
+
+
+def test_perturb_is_recorded_and_changes_what_the_planner_sees(tmp_path, wall_checkpoint, capsys):
+    ckpt, _ = wall_checkpoint
+    base = ["plan", str(ckpt), "--planner", "random", "--episodes", "2", "--max-steps", "6", "--execute", "1",
+            "--strip-episodes", "0", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path / "clean")]) == 0
+    assert main(base + ["--perturb", "noise"]) == 0  # default folder: plan-<protocol>-<planner>-<perturb>
+    out = ckpt.parent / "plan-strict-random-noise"
+    clean, noisy = (json.loads((d / "summary.json").read_text()) for d in (tmp_path / "clean", out))
+    assert clean["perturb"] == "none" and noisy["perturb"] == "noise"
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert {r["perturb"] for r in rows} == {"noise"}
+    # the same actions and simulator states (random planner, same seeds); only the observed latents differ
+    assert noisy["env_steps_mean"] == clean["env_steps_mean"] and noisy["successes"] == clean["successes"]
+    assert not np.isclose(noisy["final_latent_distance"], clean["final_latent_distance"])
+    with pytest.raises(SystemExit):  # argparse names the choices
+        main(base + ["--perturb", "blur"])
+    assert "invalid choice: 'blur'" in capsys.readouterr().err

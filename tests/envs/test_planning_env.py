@@ -238,3 +238,23 @@ def test_sampled_goals_already_reached_at_the_start_are_redrawn(ckpt, monkeypatc
     monkeypatch.setattr(WallTask, "sample_goal", lambda self, rng: self.get_state())
     with pytest.raises(RuntimeError, match="reached at the start"):
         env.reset(seed=5)
+
+
+@pytest.mark.parametrize("kind", ["noise", "jitter"])
+def test_perturb_corrupts_observed_frames_only_and_is_seeded(ckpt, kind):
+    clean, noisy = _env(ckpt), _env(ckpt, perturb=kind)
+    a, _ = clean.reset(seed=5)
+    b, _ = noisy.reset(seed=5)
+    np.testing.assert_array_equal(a["desired_goal"], b["desired_goal"])  # the goal frame stays clean
+    assert not np.allclose(a["observation"], b["observation"])
+    np.testing.assert_array_equal(noisy.task.get_state(), clean.task.get_state())  # the simulator is untouched
+    steps = [noisy.step(x)[0]["observation"] for x in ACTIONS[:2]]
+    clean_steps = [clean.step(x)[0]["observation"] for x in ACTIONS[:2]]
+    assert not np.allclose(steps, clean_steps)
+    again, _ = noisy.reset(seed=5)  # the perturbation stream restarts from the episode seed
+    np.testing.assert_array_equal(again["observation"], b["observation"])
+    np.testing.assert_array_equal(np.stack([noisy.step(x)[0]["observation"] for x in ACTIONS[:2]]), np.stack(steps))
+    other, _ = noisy.reset(seed=6)
+    assert noisy.perturb.kind == kind and not np.allclose(other["observation"], b["observation"])
+    with pytest.raises(ValueError, match="unknown perturbation"):
+        _env(ckpt, perturb="blur")
