@@ -1,200 +1,272 @@
-"""Goal-reaching success: CEM (navigation, Push-T, Reacher) and LDP (Lift/Can/Square), TC-WM vs DINO-WM.
+"""Goal-reaching success under both protocols: CEM and LDP on TC-WM vs DINO-WM, random actions, oracle.
 
 Usage::
 
-    python -m benchmarks.planning [--cem-tasks wall pointmaze] [--ldp-tasks lift] [--seeds 0 1]
-        [--episodes 10] [--samples 100 --iterations 5]
+    python -m benchmarks.planning [--cem-tasks wall pointmaze pusht reacher] [--ldp-tasks lift]
+        [--protocol dinowm strict] [--seeds 0 1] [--episodes 50] [--samples 300 --iterations 10]
+    python -m benchmarks.planning --time-plans [--cem-tasks wall] [--repeats 5]
 
-Both methods are trained by ``benchmarks.world_model`` on the same dataset, encoder and step
-budget (its run folders are reused: ``runs/bench-wm/runs/<task>/<method>-s<seed>``); each is
-then evaluated with the same planner budget on the same episode seeds (99 + k). Time per plan
-is measured side by side in this run. Outputs ``benchmarks/results/planning.{csv,md}`` with the
-published anchors (DESIGN §6) next to ours and the differences in setup stated.
+The world models are the ones ``benchmarks.world_model`` trained on the same dataset, encoder
+and step budget (``<wm-runs>/<task>/<method>-s<seed>/best.safetensors``). For every task,
+protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
+
+* ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
+  goal-conditioned, so it runs with and without the goal image) on each world model;
+* ``random``: uniform random actions under the same budget, with the model seed as its own
+  noise stream (``agent_seed``), so two seeds are two runs;
+* ``oracle``: the same CEM with the simulator as the model (CEM tasks; robosuite has no
+  goal-state distance), which tells a model failure from a planner failure.
+
+``--perturb noise|jitter`` adds the robustness rows: the model planners on corrupted observed
+frames (the baselines do not look at frames, so they are not re-run).
+
+Every run uses episode seeds ``99 + k``. A CEM option left unset takes the protocol's value
+(DINO-WM's 300 x 10 on ``dinowm``, whose horizon and executed steps are ``--goal-h``;
+``--horizon`` / ``--execute`` are strict's). LDP is trained on the world model's own training
+dataset and latents (checkpoint header). A row records the settings actually used, the world-model
+steps done (checkpoint header) and the load average before and after the run. Rows are kept
+under ``results/planning_runs/`` keyed by task, protocol, planner, method, seed and a hash of the
+requested settings, and are reused only while the checkpoint is unchanged. Tables:
+:mod:`benchmarks.planning_tables`; ``--time-plans``: :mod:`benchmarks.planning_timing`.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
-import numpy as np
+from benchmarks.common import keep_row, kept_row, kept_rows, stamp
+from tcwm_gym.provenance import load_average
 
-from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, rank, stamp, write_results
-
-# Published numbers with their setups, shown next to ours (never mixed into our columns).
-ANCHORS = {
-    "pointmaze": "DINO-WM 0.98 (DINOv2 224 px, 2000 traj., 300x30 CEM on GPU)",
-    "wall": "DINO-WM 0.96 (DINOv2 224 px, 1920 traj.)",
-    "pusht": "DINO-WM 0.90 (DINOv2, 18.5k expert traj., 30 CEM iters)",
-    "reacher": "DINO-WM 0.92 (Reach)",
-    "lift": "LDP 0.69 / DP 0.60 (robomimic PH demos)",
-    "can": "LDP 0.70 / DP 0.63",
-    "square": "LDP 0.46 / DP 0.48",
-}
+SCHEMA = 2
+"""Version of the kept rows: 1 was raw-unit CEM sampling with one random seed for all model seeds."""
+PROTOCOLS = ["dinowm", "strict"]
+MODELS = ["tcwm", "dinowm"]
+"""World models compared; the baselines run in the TC-WM checkpoint's env (its latents are only reported)."""
+BASELINES = {"random": "none", "oracle": "simulator"}
+"""Baseline planner -> the ``method`` column of its rows (neither plans through a world model)."""
+EPISODE_SEED = 99
 
 
-def _plan(task: str, method: str, seed: int, planner: str, args: argparse.Namespace) -> dict:
-    from agents.plan_eval import PlanEvalConfig, run_plan_eval
+def settings_id(settings: dict[str, Any]) -> str:
+    """Short stable hash of a settings dict (part of each kept row's key)."""
+    return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
-    budget = _budget(planner, args)
-    key = f"{task}-{planner}-{method}-s{seed}-{budget}"
-    if (row := kept_row("planning", key)) is not None:
-        return row
-    # The random baseline acts in the TC-WM env of the same seed (its latents only feed the
-    # reported latent distance); success is the simulator's own test either way.
-    random = method == "random"
-    run = Path(args.wm_runs) / task / f"{'tcwm' if random else method}-s{seed}"
-    ckpt = run / "best.safetensors"
-    if not ckpt.exists():
-        raise FileNotFoundError(f"{ckpt} missing: run `python -m benchmarks.world_model --tasks {task} "
-                                f"--variants {method} --seeds {seed}` first")
-    out = run / (f"plan-random-{budget}" if random else f"plan-{budget}")
-    if (out / "summary.json").exists():
-        s = json.loads((out / "summary.json").read_text())
+
+def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
+    """The world-model benchmark's checkpoint of ``model`` on ``task`` for ``seed``.
+
+    Raises:
+        FileNotFoundError: the world-model benchmark has not trained it yet.
+    """
+    path = Path(wm_runs) / task / f"{model}-s{seed}" / "best.safetensors"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} missing: run `python -m benchmarks.world_model --tasks {task} "
+                                f"--variants {model} --seeds {seed}` first")
+    return path
+
+
+def model_identity(ckpt: Path) -> dict[str, Any]:
+    """Optimiser steps done and requested (checkpoint header ``train``) and a hash of the whole header."""
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    head = read_header(ckpt)
+    train = head.get("train", {})
+    return {"wm_steps": int(train.get("step", -1)), "wm_budget": int(train.get("steps", -1)),
+            "wm_id": settings_id(head)}
+
+
+def ldp_settings(args: argparse.Namespace, goal: bool) -> dict[str, Any]:
+    """The LDP options of this run (``LDPConfig`` field names)."""
+    return {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
+            "steps": args.ldp_steps, "goal_conditioned": goal}
+
+
+def requested(args: argparse.Namespace, protocol: str, ldp_task: bool) -> dict[str, Any]:
+    """What the rows of one (task, protocol) ask for (``None`` = the protocol's value).
+
+    All planners of a task share it, so its hash groups a model's rows with the random and
+    oracle rows run beside them; the goal-image choice of LDP is in the planner's name.
+    """
+    base = {"schema": SCHEMA, "protocol": protocol, "episodes": args.episodes, "seed": EPISODE_SEED,
+            "max_replans": args.max_replans, "max_steps": args.max_steps}
+    if args.perturb != "none":  # absent when clean, so clean rows keep their keys
+        base["perturb"] = args.perturb
+    if ldp_task:
+        return {**base, "ldp": {k: v for k, v in ldp_settings(args, True).items() if k != "goal_conditioned"}}
+    # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
+    reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
+    return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
+
+
+def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
+    """Train (or reuse) the LDP planner + IDM on the world model's own training data and latents."""
+    from agents.ldp import LDPConfig, train_ldp
+    from tcwm_gym.world_model import load_world_model
+
+    # Named by the settings and the model, so a retrained model never reuses a stale planner.
+    out = ckpt.parent / f"ldp-{settings_id(settings)}-{wm_id}"
+    if not (out / "ldp.pt").exists():
+        wm = load_world_model(ckpt, load_encoder=False)
+        train = wm.header["train"]
+        train_ldp(wm, train["dataset"], train.get("cache"), LDPConfig(**settings), out=out, progress=False)
+    return out
+
+
+def _ldp_used(ldp_dir: Path) -> dict[str, Any]:
+    """The LDP settings and training steps actually used, from the planner's own files."""
+    cfg = json.loads((ldp_dir / "ldp.json").read_text())["config"]
+    metrics_path = ldp_dir / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    return {"horizon": cfg["horizon"], "execute": cfg["execute"], "diffusion_steps": cfg["diffusion_steps"],
+            "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
+            "demos": metrics.get("episodes", "?"), "planner_loss": metrics.get("planner_loss", float("nan")),
+            "idm_loss": metrics.get("idm_loss", float("nan"))}
+
+
+def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | None) -> dict[str, Any]:
+    """Settings of a row as run: the resolved protocol's for CEM / oracle / random, the LDP's own for LDP.
+
+    ``horizon`` and ``execute`` are the planner's own (LDP's H_p / H_a, not CEM's defaults).
+    """
+    st = summary["settings"]
+    if ldp is not None:
+        own = {k: v for k, v in ldp.items() if k not in ("planner_loss", "idm_loss")}
+    elif planner == "random":
+        own = {"execute": st["execute"]}
     else:
-        ldp_dir = None
-        if planner == "ldp" and not random:
-            ldp_dir = _train_ldp(task, ckpt, run, args)
-        cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="random" if random else planner, episodes=args.episodes,
-                             seed=99,
-                             samples=args.samples, topk=max(2, args.samples // 10), iterations=args.iterations,
-                             max_replans=args.max_replans, max_steps=args.max_steps, out=str(out), ldp=ldp_dir,
-                             execute=_execute(planner))
-        s = run_plan_eval(cfg, progress=False)
-    row = {"task": task, "method": method, "planner": planner, "wm_seed": seed, "budget": budget,
-           "episodes": s["episodes"], "success_rate": s["success_rate"],
+        own = {k: st[k] for k in ("horizon", "samples", "topk", "iterations", "execute", "min_std", "alpha_proprio")}
+    own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
+    return own
+
+
+def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args: argparse.Namespace) -> dict:
+    """One benchmark row: ``planner`` (cem, ldp, ldp-nogoal, random, oracle) on ``task`` for model seed ``seed``."""
+    from agents.plan_eval import PlanEvalConfig, run_plan_eval
+    from agents.protocols import GOAL_H
+
+    want = requested(args, protocol, task in args.ldp_tasks)
+    sid = settings_id(want)
+    ckpt = checkpoint(args.wm_runs, task, method if method in MODELS else "tcwm", seed)
+    ident = model_identity(ckpt)
+    key = f"{task}-{protocol}-{planner}-{method}-s{seed}-{sid}"
+    if (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
+        return row
+    ldp_dir = None
+    if planner.startswith("ldp"):
+        ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp"), ident["wm_id"])
+    # Random actions on an LDP task take the LDP agent's H_a per "plan", so both run the same budget.
+    execute = want["ldp"]["execute"] if planner == "random" and "ldp" in want else want.get("execute")
+    load_start = load_average()
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if ldp_dir else planner, protocol=protocol,
+                         episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
+                         max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
+                         iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
+                         goal_h=want.get("goal_h", GOAL_H),
+                         agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
+                         out=str(ckpt.parent / f"plan-{protocol}-{planner}-{sid}"),
+                         **({"perturb": want["perturb"]} if "perturb" in want else {}))
+    s = run_plan_eval(cfg, progress=False)
+    ldp = None if ldp_dir is None else _ldp_used(ldp_dir)
+    used = used_settings(planner, s, ldp)
+    low, high = s["success_ci95"]
+    row = {"task": task, "protocol": protocol, "planner": planner, "method": method, "wm_seed": seed,
+           "agent_seed": s["agent_seed"], "settings_id": sid, "budget": budget_label(want),
+           "perturb": s.get("perturb", "none"),  # as run_plan_eval applied it
+           "episodes": s["episodes"], "successes": s["successes"], "success_rate": s["success_rate"],
+           "ci95_low": low, "ci95_high": high, "success_at_start": s["success_at_start"],
            "final_latent_distance": s["final_latent_distance"], "time_per_plan_s": s["time_per_plan_s"],
-           "env_steps_mean": s.get("env_steps_mean", float("nan")), "anchor": ANCHORS.get(task, ""),
-           **stamp(seed, episodes=args.episodes, samples=args.samples, iterations=args.iterations,
-                   horizon=5, max_replans=args.max_replans, max_steps=args.max_steps or "task",
-                   encoder="efficientnet-lite0 128px")}
+           "env_steps_mean": s["env_steps_mean"], "sim_feedback": s["sim_feedback"],
+           "sim_checks_mean": s["sim_checks_mean"], "deviations": "; ".join(s["deviations"]),
+           "horizon": used.get("horizon", ""), "execute": used["execute"], "max_steps": used["max_steps"],
+           **ident, "load1_start": load_start, "schema": SCHEMA, **stamp(seed, **used)}
+    if ldp is not None:
+        row.update(ldp_planner_loss=ldp["planner_loss"], ldp_idm_loss=ldp["idm_loss"])
     keep_row("planning", key, row)
     return row
 
 
-def _execute(planner: str) -> int:
-    """Model steps run per plan: CEM's default (strict protocol), or the LDP agent's H_a (random copies it)."""
-    from agents.ldp import LDPConfig
-    from agents.protocols import STRICT
+def budget_label(want: dict[str, Any]) -> str:
+    """Readable form of the requested settings; ``p`` marks a value left to the protocol."""
+    def v(x: Any) -> str:
+        return "p" if x is None else str(x)
 
-    return LDPConfig().execute if planner == "ldp" else int(STRICT["execute"])
-
-
-def _budget(planner: str, args: argparse.Namespace) -> str:
-    """A short tag of the planner budget, part of each kept row's key."""
-    tag = f"e{args.episodes}-r{args.max_replans}" + (f"-t{args.max_steps}" if args.max_steps else "")
-    return f"cem-n{args.samples}-i{args.iterations}-{tag}" if planner == "cem" else f"ldp-{tag}"
-
-
-def _train_ldp(task: str, ckpt: Path, run: Path, args: argparse.Namespace) -> str:
-    from agents.ldp import LDPConfig, train_ldp
-    from benchmarks.world_model import prepare
-    from tcwm_gym.world_model import load_world_model
-
-    out = run / "ldp"
-    if not (out / "ldp.pt").exists():
-        data, cache = prepare(task, Path("runs/defaults"))
-        train_ldp(load_world_model(ckpt, load_encoder=False), data, cache, LDPConfig(steps=args.ldp_steps),
-                  out=out, progress=False)
-    return str(out)
+    tail = f"e{want['episodes']}-r{v(want['max_replans'])}-t{v(want['max_steps'])}" + (
+        f"-{want['perturb']}" if "perturb" in want else "")
+    if "ldp" in want:
+        ldp = want["ldp"]
+        return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}-{tail}"
+    reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
+    return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cem-tasks", nargs="+", default=["wall", "pointmaze"], help="tasks planned with CEM")
-    p.add_argument("--ldp-tasks", nargs="*", default=["lift"], help="tasks planned with LDP")
-    p.add_argument("--methods", nargs="+", default=METHODS,
-                   help="world models compared (random: uniform random actions, same step budget)")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
-    p.add_argument("--episodes", type=int, default=10, help="episodes per (task, method, seed)")
-    p.add_argument("--samples", type=int, default=100, help="CEM samples (DINO-WM: 300)")
-    p.add_argument("--iterations", type=int, default=5, help="CEM iterations (DINO-WM: 10 / 30)")
-    p.add_argument("--max-replans", type=int, default=20, help="replanning budget per episode")
-    p.add_argument("--max-steps", type=int, default=None, help="env-step limit per episode (default: the task's)")
-    p.add_argument("--ldp-steps", type=int, default=2000, help="LDP training steps")
-    p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")
-    args = p.parse_args()
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    for planner, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks or [])):
+def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
+    """``(task, protocol, planner, method, seed)`` of every row this invocation asks for, in run order."""
+    out = []
+    for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
+        planners = ["cem"] if family == "cem" else ["ldp", "ldp-nogoal"][: 2 if args.ldp_nogoal else 1]
         for task in tasks:
-            for seed in args.seeds:
-                for method in args.methods:
-                    row = _plan(task, method, seed, planner, args)
-                    logging.info("%s", {k: row[k] for k in ("task", "method", "wm_seed", "success_rate",
-                                                            "time_per_plan_s")})
-                    write_tables(kept_rows("planning", order=_order))  # current after every run
+            for protocol in args.protocol:
+                for seed in args.seeds:
+                    out += [(task, protocol, p, m, seed) for p in planners for m in args.methods]
+                    # Neither baseline looks at the frames, so a perturbed run of one repeats its clean run.
+                    out += [(task, protocol, b, BASELINES[b], seed) for b in args.baselines
+                            if not (b == "oracle" and family == "ldp") and args.perturb == "none"]
+    return out
 
 
-METHODS = ["tcwm", "dinowm", "random"]
-"""Table order of the compared methods."""
+def parser() -> argparse.ArgumentParser:
+    """The benchmark's command line (every CEM option defaults to the protocol's value)."""
+    from agents.ldp import LDPConfig
+
+    ldp = LDPConfig()
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cem-tasks", nargs="*", default=["wall", "pointmaze", "pusht", "reacher"])
+    p.add_argument("--ldp-tasks", nargs="*", default=[], help="robosuite tasks planned with LDP (lift can square)")
+    p.add_argument("--protocol", nargs="+", choices=PROTOCOLS, default=PROTOCOLS)
+    p.add_argument("--methods", nargs="*", choices=MODELS, default=MODELS, help="world models planned through")
+    p.add_argument("--baselines", nargs="*", choices=list(BASELINES), default=list(BASELINES))
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds 99 + k)")
+    for name in ("samples", "topk", "iterations", "max-replans", "max-steps"):
+        p.add_argument(f"--{name}", type=int, default=None, help="default: the protocol's")
+    p.add_argument("--horizon", type=int, default=None, help="strict's CEM horizon (default 5; --time-plans too)")
+    p.add_argument("--execute", type=int, default=None, help="strict's model steps per plan (default 5)")
+    p.add_argument("--goal-h", type=int, default=5, help="dinowm: goal distance and horizon in model steps")
+    p.add_argument("--ldp-steps", type=int, default=ldp.steps, help="LDP training steps")
+    p.add_argument("--ldp-horizon", type=int, default=ldp.horizon, help="LDP planned latents H_p")
+    p.add_argument("--ldp-execute", type=int, default=ldp.execute, help="LDP executed steps H_a")
+    p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
+    p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
+                   help="skip the LDP run without the goal image")
+    p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
+                   help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
+    p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")
+    p.add_argument("--time-plans", action="store_true",
+                   help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
+    p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")
+    return p
 
 
-def _order(row: dict) -> tuple:
-    from tcwm_gym.tasks import TASKS
+def main(argv: list[str] | None = None) -> None:
+    from benchmarks.planning_tables import order, write_tables
 
-    return row["budget"], rank(row["task"], list(TASKS)), rank(row["method"], METHODS), row["method"], row["wm_seed"]
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.time_plans:
+        from benchmarks.planning_timing import run_timing
 
-
-NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (see `tcwm info`), cpu-profile models trained "
-         "for the same optimiser-step budget by `benchmarks.world_model`, reduced CEM budget on 2 CPU cores, "
-         "episode seeds 99 + k. The anchor column quotes published numbers with their (different) setups: "
-         "DINOv2 ViT-S at 224 px, thousands of trajectories, GPU-scale CEM; it is not comparable one-to-one.")
-
-
-def summarise(rows: list[dict]) -> list[dict]:
-    """Mean ± std over world-model seeds per (budget, task, method)."""
-    return [{"task": task, "method": method, "planner": sel[0]["planner"], "budget": budget, "seeds": len(sel),
-             "episodes_per_seed": sel[0]["episodes"], **{c: mean_std(r[c] for r in sel) for c in
-                                                         ("success_rate", "time_per_plan_s", "final_latent_distance")},
-             "anchor": sel[0]["anchor"]}
-            for (budget, task, method), sel in group_rows(rows, "budget", "task", "method").items()]
-
-
-def write_tables(rows: list[dict]) -> None:
-    """Per-run and per-method tables plus a bar chart of success and time per plan."""
-    cols = ["task", "method", "planner", "wm_seed", "budget", "episodes", "success_rate", "final_latent_distance",
-            "time_per_plan_s", "env_steps_mean", "machine", "load1", "commit", "settings"]
-    write_results("planning", rows, "Goal-reaching success (CEM / LDP), TC-WM vs DINO-WM, per run", notes=NOTES,
-                  columns=cols)
-    write_results("planning_summary", summarise(rows), "Goal-reaching success, mean ± std over world-model seeds",
-                  notes=NOTES)
-    plot(rows, RESULTS / "planning.png")
-
-
-def _label(key: tuple, keys: list[tuple]) -> str:
-    """``task / planner``, plus the budget's replanning/step limits when the task has several."""
-    task, planner, budget = key
-    several = sum(k[:2] == (task, planner) for k in keys) > 1
-    return f"{task}\n{planner}" + (f"\ne{budget.split('-e', 1)[-1]}" if several else "")
-
-
-def plot(rows: list[dict], path: Path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    keys = list(dict.fromkeys((r["task"], r["planner"], r["budget"]) for r in rows))  # never mix budgets
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    fig = Figure(figsize=(max(6.0, 1.6 * len(keys)), 5.5))
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(2, 1)
-    width = 0.8 / max(1, len(methods))
-    for j, m in enumerate(methods):
-        for i, k in enumerate(keys):
-            sel = [r for r in rows if (r["task"], r["planner"], r["budget"]) == k and r["method"] == m]
-            if not sel:
-                continue
-            for ax, col in zip(axes, ("success_rate", "time_per_plan_s")):
-                v = np.array([r[col] for r in sel], dtype=float)
-                ax.bar(i + j * width, v.mean(), width, yerr=v.std(), color=f"C{j}", capsize=3,
-                       label=m if i == 0 else None)
-    for ax, title in zip(axes, ("success rate (mean ± std over seeds)", "time per plan [s]")):
-        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(keys))], [_label(k, keys) for k in keys], fontsize=8)
-        ax.set_title(title)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        run_timing(args)
+        return
+    for task, protocol, planner, method, seed in cells(args):
+        row = run_row(task, protocol, planner, method, seed, args)
+        logging.info("%s", {k: row[k] for k in ("task", "protocol", "planner", "method", "wm_seed", "success_rate",
+                                                "time_per_plan_s")})
+        write_tables(kept_rows("planning", order=order))  # current after every run
 
 
 if __name__ == "__main__":

@@ -1,29 +1,152 @@
-"""Planning benchmark tables: per-seed rows summarised per (budget, task, method)."""
+"""Planning benchmark: its rows (both protocols, CEM / random / oracle / LDP), their keys, the
+summary over seeds with pooled Wilson intervals and anchors, and the side-by-side plan timing."""
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 
-from benchmarks import common, planning
+from agents.common import wilson_interval
+from benchmarks import common, planning, planning_tables, planning_timing
+from conftest import TINY_MODEL, build_wall_checkpoint
+
+TINY = ["--samples", "8", "--topk", "2", "--iterations", "1", "--horizon", "2", "--execute", "2", "--goal-h", "2",
+        "--max-replans", "2",
+        "--max-steps", "8", "--episodes", "2"]
 
 
-def _row(method: str, seed: int, success: float, t: float) -> dict:
-    return {"task": "wall", "method": method, "planner": "cem", "wm_seed": seed, "budget": "cem-n10-i2-e2-r1",
-            "episodes": 2, "success_rate": success, "final_latent_distance": 1.0 + seed, "time_per_plan_s": t,
-            "env_steps_mean": 5.0, "anchor": "x", **common.stamp(seed)}
+def _row(method: str, seed: int, successes: int, t: float, protocol: str = "dinowm", planner: str = "cem",
+         episodes: int = 4) -> dict:
+    return {"task": "wall", "protocol": protocol, "planner": planner, "method": method, "wm_seed": seed,
+            "settings_id": "abc", "budget": "n8-i1", "episodes": episodes, "successes": successes,
+            "success_rate": successes / episodes, "time_per_plan_s": t, "env_steps_mean": 5.0,
+            "sim_feedback": protocol == "dinowm", "horizon": 5, "execute": 5, "max_steps": 100, "wm_steps": 250 + seed,
+            "schema": planning.SCHEMA, **common.stamp(seed)}
 
 
-def test_summary_is_mean_and_std_over_seeds():
-    rows = [_row("tcwm", 0, 0.5, 1.0), _row("tcwm", 1, 1.0, 3.0), _row("dinowm", 0, 0.0, 4.0)]
-    summ = {r["method"]: r for r in planning.summarise(rows)}
-    assert summ["tcwm"]["seeds"] == 2 and summ["tcwm"]["success_rate"] == "0.75 ± 0.35 (n=2)"
-    assert summ["tcwm"]["time_per_plan_s"] == "2.00 ± 1.41 (n=2)" and summ["dinowm"]["seeds"] == 1
+@pytest.fixture(scope="module")
+def wm_runs(tmp_path_factory):
+    """A world-model benchmark tree for task wall, seed 0: a tiny TC-WM and a tiny DINO-WM."""
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("bench_wm")
+    ckpt, ds = build_wall_checkpoint(root / "tcwm")
+    runs = root / "runs"
+    shutil.copytree(ckpt.parent, runs / "wall" / "tcwm-s0")
+    cfg = TrainConfig(dataset=str(ds), cache=str(ds.with_name("dots.random.emb.h5")), out=str(runs / "wall" /
+                      "dinowm-s0"), steps=3, batch_size=8, val_batches=1, vis_steps=0)
+    train(cfg, {**TINY_MODEL, "method": "dinowm"}, progress=False)
+    return runs
 
 
-def test_write_tables_writes_csv_markdown_and_plot(tmp_path, monkeypatch):
+@pytest.fixture
+def results(tmp_path, monkeypatch):
+    """Kept rows and tables go to a temporary results folder."""
+    for mod in (common, planning_tables):
+        monkeypatch.setattr(mod, "RESULTS", tmp_path)
+    return tmp_path
+
+
+def test_summary_gives_mean_std_over_seeds_and_the_pooled_wilson_interval():
+    rows = [_row("tcwm", 0, 2, 1.0), _row("tcwm", 1, 4, 3.0), _row("dinowm", 0, 0, 4.0)]
+    summ = {r["method"]: r for r in planning_tables.summarise(rows)}
+    tc = summ["tcwm"]
+    assert tc["seeds"] == 2 and tc["success_over_seeds"] == "0.75 ± 0.35 (n=2)"
+    assert (tc["successes"], tc["episodes"], tc["success_pooled"]) == (6, 8, 0.75)
+    assert (tc["ci95_low"], tc["ci95_high"]) == pytest.approx(wilson_interval(6, 8))
+    assert tc["time_per_plan_s"] == "2.00 ± 1.41 (n=2)" and tc["wm_steps"] == "250–251"
+    assert summ["dinowm"]["success_over_seeds"] == "0.00 ± nan (n=1)" and summ["dinowm"]["ci95_high"] > 0
+
+
+def test_published_anchor_only_beside_the_protocol_it_was_measured_under():
+    rows = [_row("tcwm", 0, 2, 1.0), _row("tcwm", 0, 2, 1.0, protocol="strict"),
+            _row("none", 0, 1, 0.0, planner="random")]
+    summ = {(r["protocol"], r["planner"]): r for r in planning_tables.summarise(rows)}
+    assert summ["dinowm", "cem"]["published"] == 0.96 and "DINO-WM" in summ["dinowm", "cem"]["published_setup"]
+    assert summ["strict", "cem"]["published"] == "" and summ["dinowm", "random"]["published"] == ""
+    assert planning_tables.anchor("lift", "strict", "ldp-nogoal")[0] == 0.69
+    assert planning_tables.anchor("lift", "dinowm", "ldp")[0] == ""
+
+
+def test_rows_of_another_schema_are_left_out_of_the_tables(results):
     pytest.importorskip("matplotlib")
-    monkeypatch.setattr(common, "RESULTS", tmp_path)
-    monkeypatch.setattr(planning, "RESULTS", tmp_path)
-    planning.write_tables([_row("tcwm", 0, 0.5, 1.0), _row("dinowm", 0, 0.0, 4.0)])
-    assert (tmp_path / "planning.csv").exists() and (tmp_path / "planning.png").stat().st_size > 0
-    assert "0.50 ± nan (n=1)" in (tmp_path / "planning_summary.md").read_text()
+    old = {k: v for k, v in _row("tcwm", 0, 1, 1.0).items() if k != "schema"}
+    planning_tables.write_tables([old, _row("tcwm", 1, 2, 1.0), _row("dinowm", 1, 0, 5.0)])
+    runs = (results / "planning.csv").read_text().splitlines()
+    assert len(runs) == 3 and (results / "planning.png").stat().st_size > 0
+    summary = (results / "planning_summary.md").read_text()
+    assert "published_setup" in summary and "0.50 ± nan (n=1)" in summary and "simulator feedback" in summary
+
+
+def test_keys_separate_protocols_and_settings_and_every_planner_of_a_task_shares_them():
+    args = planning.parser().parse_args(TINY)
+    a, b = planning.requested(args, "dinowm", False), planning.requested(args, "strict", False)
+    assert planning.settings_id(a) != planning.settings_id(b) and a["schema"] == planning.SCHEMA
+    more = planning.parser().parse_args([*TINY, "--samples", "16"])
+    assert planning.settings_id(planning.requested(more, "dinowm", False)) != planning.settings_id(a)
+    cells = planning.cells(args)
+    assert {c[1] for c in cells} == {"dinowm", "strict"}  # both protocols by default
+    assert {(c[2], c[3]) for c in cells} == {("cem", "tcwm"), ("cem", "dinowm"), ("random", "none"),
+                                             ("oracle", "simulator")}
+    ldp = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0"]))
+    assert {c[2] for c in ldp} == {"ldp", "ldp-nogoal", "random"}  # no oracle without a goal-state distance
+
+
+def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs, monkeypatch):
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
+    rows = {}
+    for protocol in ("dinowm", "strict"):
+        for planner, method in (("cem", "tcwm"), ("cem", "dinowm"), ("random", "none"), ("oracle", "simulator")):
+            rows[protocol, planner, method] = planning.run_row("wall", protocol, planner, method, 0, args)
+    for (protocol, planner, method), r in rows.items():
+        assert r["protocol"] == protocol and r["episodes"] == 2 and 0 <= r["successes"] <= 2
+        assert (r["ci95_low"], r["ci95_high"]) == pytest.approx(wilson_interval(r["successes"], 2))
+        assert r["sim_feedback"] == (protocol == "dinowm" and planner != "random")
+        assert r["agent_seed"] == 0 and r["load1_start"] >= 0 and "load1" in r and r["time_per_plan_s"] >= 0
+        assert r["wm_steps"] == (3 if method == "dinowm" else 4)  # the checkpoint header's train.step
+    cem = rows["strict", "cem", "tcwm"]
+    assert (cem["horizon"], cem["execute"], cem["max_steps"]) == (2, 2, 8) and "samples=8" in cem["settings"]
+    assert "samples" not in rows["strict", "random", "none"]["settings"]
+    assert rows["dinowm", "cem", "tcwm"]["execute"] == 2  # dinowm executes the whole plan (goal_h=2 here)
+    # A second invocation reuses the kept row (same settings, same checkpoint) without planning.
+    monkeypatch.setattr("agents.plan_eval.run_plan_eval", lambda *a, **k: pytest.fail("planned again"))
+    assert planning.run_row("wall", "strict", "cem", "tcwm", 0, args) == cem
+    assert len(list((results / "planning_runs").glob("*.json"))) == 8
+
+
+def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
+    args = planning.parser().parse_args([*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs),
+                                         "--ldp-steps", "5", "--ldp-horizon", "3", "--ldp-execute", "2",
+                                         "--ldp-diffusion-steps", "4", "--max-steps", "6"])
+    r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
+    assert (r["horizon"], r["execute"]) == (3, 2) and r["planner"] == "ldp-nogoal"
+    assert "diffusion_steps=4" in r["settings"] and "train_steps=5" in r["settings"]
+    assert "goal_image=False" in r["settings"] and "samples" not in r["settings"]
+    rand = planning.run_row("wall", "strict", "random", "none", 0, args)
+    assert rand["execute"] == 2 and rand["settings_id"] == r["settings_id"]  # same budget as LDP's
+
+
+def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
+    args = planning.parser().parse_args(["--time-plans", "--cem-tasks", "wall", "--seeds", "0", "--wm-runs",
+                                         str(wm_runs), "--samples", "8", "--topk", "2", "--iterations", "1",
+                                         "--horizon", "2", "--repeats", "3"])
+    rows = {r["method"]: r for r in planning_timing.run_timing(args)}
+    tc, dw = rows["tcwm"], rows["dinowm"]
+    assert tc["samples"] == dw["samples"] == 8 and tc["repeats"] == 3 and dw["ratio_to_dinowm"] == 1.0
+    assert tc["ratio_to_dinowm"] == pytest.approx(tc["median_s"] / dw["median_s"])
+    assert tc["q25_s"] <= tc["median_s"] <= tc["q75_s"] and tc["latent_dim"] < dw["latent_dim"]
+    assert "ratio_to_dinowm" in (results / "planning_timing.md").read_text()
+    assert planning_timing.run_timing(args)[0]["median_s"] == tc["median_s"]  # kept, not re-measured
+
+
+def test_perturbed_rows_are_their_own_cells_and_pass_the_perturbation_through(results, wm_runs):
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--perturb", "noise", "--cem-tasks",
+                                         "wall", "--seeds", "0"])
+    clean = planning.parser().parse_args(TINY)
+    assert planning.settings_id(planning.requested(args, "strict", False)) != \
+        planning.settings_id(planning.requested(clean, "strict", False))
+    assert {c[2] for c in planning.cells(args)} == {"cem"}  # the baselines ignore frames: not re-run
+    r = planning.run_row("wall", "strict", "cem", "tcwm", 0, args)
+    assert r["perturb"] == "noise" and r["budget"].endswith("-noise")
+    assert planning_tables.anchor("wall", "dinowm", "cem", "noise") == ("", "")
