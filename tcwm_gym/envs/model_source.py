@@ -86,7 +86,6 @@ def resolve_world_model(world_model: "TCWMWorldModel | str | Path | None", task:
         ValueError: the model was trained for another task.
         CheckpointError: a missing, corrupt or encoder-mismatched checkpoint.
     """
-    from tcwm_gym.encoders import load_encoder_from_info, weights_kwargs
     from tcwm_gym.encoders.onnx_backend import check_backend, with_backend
     from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
     from tcwm_gym.world_model.checkpoint import read_header
@@ -118,11 +117,7 @@ def resolve_world_model(world_model: "TCWMWorldModel | str | Path | None", task:
     with _LOCK:
         if key not in _CACHE:
             log.info("loading world model %s on %s (encoder backend %s)", path, device, backend)
-            weights = weights_kwargs(str(header["encoder"]["name"]), encoder_path and str(encoder_path))
-            # The encoder is built here, not through load_world_model's **encoder_kwargs: its
-            # first parameter is called ``path``, which DINOv2's weights keyword would collide with.
-            encoder = load_encoder_from_info(header["encoder"], backend=backend, **weights)
-            _CACHE[key] = load_world_model(path, encoder=encoder, device=device)
+            _CACHE[key] = load_world_model(path, device=device, encoder_path=encoder_path, backend=backend)
         return _CACHE[key]
 
 

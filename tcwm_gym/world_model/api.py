@@ -173,23 +173,31 @@ class TCWMWorldModel:
         return VisualDecoder.to_uint8(self.visual_decoder(self.decode_embedding(z))).cpu().numpy()
 
 
-def load_world_model(path: str | Path, encoder: FrozenEncoder | None = None, load_encoder: bool = True,
-                     device: str = "cpu", **encoder_kwargs: Any) -> TCWMWorldModel:
+def load_world_model(path: str | Path, /, encoder: FrozenEncoder | None = None, load_encoder: bool = True,
+                     device: str = "cpu", encoder_path: str | Path | None = None,
+                     **encoder_kwargs: Any) -> TCWMWorldModel:
     """Load a checkpoint as a :class:`TCWMWorldModel` in eval mode.
 
     Args:
-        path: a ``.safetensors`` checkpoint written by ``tcwm train``.
+        path: a ``.safetensors`` checkpoint written by ``tcwm train`` (positional only, so that
+            DINOv2's ``path=`` weights keyword can pass through ``encoder_kwargs``).
         encoder: an already loaded frozen encoder to reuse (checked against the checkpoint).
         load_encoder: load the checkpoint's encoder when ``encoder`` is not given.
         device: torch device of the model.
-        **encoder_kwargs: weight locations for the encoder (``weights_path=`` / ``path=``).
+        encoder_path: local weights of the checkpoint's encoder (a DINOv2 folder or an
+            EfficientNet ``.pth``), when not in its default place.
+        **encoder_kwargs: passed to the encoder loader, e.g. ``backend="onnxruntime"`` or the
+            loader's own weights keyword (``path=`` / ``weights_path=``).
 
     Raises:
         CheckpointError: missing, truncated, foreign or mismatching checkpoints.
         WeightsNotFoundError: the checkpoint's encoder weights are not on this machine.
+        ValueError: ``encoder=`` together with options for loading one.
     """
-    from tcwm_gym.encoders import load_encoder_from_info
+    from tcwm_gym.encoders import load_encoder_from_info, weights_kwargs
 
+    if encoder is not None and (encoder_path is not None or encoder_kwargs):
+        raise ValueError("encoder= is an already loaded encoder: drop encoder_path= and the encoder options")
     state, header = read_checkpoint(path)
     model = build_model(header)
     vis_state = {k[len(VIS_PREFIX):]: v for k, v in state.items() if k.startswith(VIS_PREFIX)}
@@ -214,5 +222,6 @@ def load_world_model(path: str | Path, encoder: FrozenEncoder | None = None, loa
                 f"{want['grid']}x{want['dim']}, not {got['name']}/{got['layer']} {got['grid']}x{got['dim']}"
             )
     elif load_encoder:
-        encoder = load_encoder_from_info(header["encoder"], **encoder_kwargs)
+        weights = weights_kwargs(str(header["encoder"]["name"]), encoder_path and str(encoder_path))
+        encoder = load_encoder_from_info(header["encoder"], **weights, **encoder_kwargs)
     return TCWMWorldModel(model.to(device), header, encoder, vis)

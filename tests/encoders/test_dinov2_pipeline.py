@@ -1,8 +1,9 @@
 """The paper's encoder path end to end, on a tiny random DINOv2 saved like a real snapshot.
 
 ``tcwm embed --encoder dinov2-vits14 --encoder-path DIR`` -> ``tcwm train --profile paper``
-(shrunk by explicit options) -> ``gym.make("TCWM-Wall-v0", encoder_path=DIR)``; and the
-one-line errors for a missing or malformed weights folder.
+(shrunk by explicit options) -> ``gym.make("TCWM-Wall-v0", encoder_path=DIR)`` and
+``load_world_model(ckpt, encoder_path=DIR)``; and the one-line errors for a missing or
+malformed weights folder.
 """
 
 from __future__ import annotations
@@ -82,6 +83,17 @@ def test_embed_train_and_wrap_with_dinov2(dino_ckpt, dino_dir):
     frame = TaskEnv("wall", image_size=16).reset(seed=0)[0]
     want = wm.pooled(wm.encode(frame["pixels"][None], frame["proprio"][None]))[0].numpy()
     np.testing.assert_allclose(env.reset(seed=0)[0], want, rtol=1e-5, atol=1e-6)
+
+
+def test_load_world_model_takes_the_dinov2_folder(dino_ckpt, dino_dir):
+    from tcwm_gym.world_model import load_world_model
+
+    # path= is DINOv2's own weights keyword: it used to collide with the checkpoint parameter.
+    for wm in (load_world_model(dino_ckpt, encoder_path=dino_dir), load_world_model(dino_ckpt, path=dino_dir)):
+        assert wm.encoder.info.name == "dinov2-vits14" and wm.num_tokens == 256
+        assert wm.encoder.info.weights.startswith(f"{dino_dir.name}/model.safetensors")
+    with pytest.raises(ValueError, match="drop encoder_path="):
+        load_world_model(dino_ckpt, encoder=wm.encoder, encoder_path=dino_dir)
 
 
 def _malformed(root, kind: str):
