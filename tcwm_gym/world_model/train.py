@@ -9,6 +9,7 @@ The run directory holds::
 
     config.json          the full training + model config
     log.csv              one row per logged step (every loss term) and per validation
+                         (also as TensorBoard scalars with --tensorboard DIR)
     last.safetensors     checkpoint after every validation (atomic)
     best.safetensors     checkpoint with the lowest validation loss
     train_state.pt       optimiser, step and RNG states for --resume
@@ -41,6 +42,7 @@ from tcwm_gym.world_model.checkpoint import save_checkpoint
 from tcwm_gym.world_model.distributed import LossModule, init_distributed, is_main
 from tcwm_gym.world_model.config import ModelConfig, get_profile
 from tcwm_gym.world_model.model import WorldModel
+from tcwm_gym.world_model.tensorboard import ScalarLog, require_tensorboard
 from tcwm_gym.world_model.windows import Normalizer, WindowSampler, load_episodes
 from tcwm_gym.atomic import atomic_path
 from tcwm_gym.provenance import provenance
@@ -96,6 +98,8 @@ class TrainConfig:
     """Continue the run in --out from its last checkpoint."""
     vis_steps: int = 1500
     """Steps of the visualisation-only pixel decoder trained after the model (0: none)."""
+    tensorboard: str | None = None
+    """TensorBoard folder: the log.csv rows (loss terms, LR, validation incl. nmse_h1) also as scalars."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "val_every", "batch_size", "val_batches", "log_every"):
@@ -119,6 +123,8 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, model_cfg: ModelConfig) -> None:
         self.cfg, self.mcfg = cfg, model_cfg
+        if cfg.tensorboard:
+            require_tensorboard()  # fail before any data is read, not at the first log row
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         self.device = _device(cfg.device)
@@ -307,6 +313,7 @@ class Trainer:
         new_log = not log_path.exists() or self.step == 0
         fh = log_path.open("w" if new_log else "a", newline="")
         writer: csv.DictWriter | None = None
+        scalars = ScalarLog(cfg.tensorboard if self.main else None, start_step=self.step)
         t_start, minutes0 = time.time(), self.minutes
         self.model.train()
         bar = tqdm(total=self.total_steps, initial=self.step, desc=f"train {self.mcfg.method}",
@@ -330,12 +337,14 @@ class Trainer:
                         bar.set_postfix({k: f"{v:.3g}" for k, v in terms.items()})
                         writer = writer or _csv_writer(fh, row, header=new_log)
                         writer.writerow(row)
+                        scalars.add(row)
                     if self.step % cfg.val_every == 0 or self.step == self.total_steps:
                         val = self.validate()
                         row = {"split": "val", "passes": round(self.passes, 3), "step": self.step,
                                "minutes": round(self.minutes, 3), **val}
                         writer = writer or _csv_writer(fh, row, header=new_log)
                         writer.writerow(row)
+                        scalars.add(row)
                         fh.flush()
                         self.history.append(row)
                         if self._out_of_time(t_start) and self.step < self.total_steps:
@@ -350,6 +359,7 @@ class Trainer:
         finally:
             bar.close()
             fh.close()
+            scalars.close()
         return {"out": str(self.out), "step": self.step, "steps": self.total_steps, "passes": self.passes,
                 "schedule_cut": self.schedule_cut, "val": val, "best_val": self.best_val,
                 "minutes": self.minutes, "params": self.model.num_parameters()}
