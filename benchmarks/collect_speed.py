@@ -3,9 +3,11 @@
 Usage::
 
     python -m benchmarks.collect_speed [--tasks wall cheetah ...] [--steps 100] [--image-size 128]
+        [--quiet-wait 180]
 
 Writes ``benchmarks/results/collect_speed.{csv,md}``. Each measurement runs in its own
-process with a fixed thread count, so one measurement never disturbs another.
+process with a fixed thread count, so one measurement never disturbs another, after the
+quiet-machine guard (``benchmarks.quiet``) has waited for other load to settle.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import subprocess
 import sys
 import time
 
-from benchmarks.common import stamp, write_results
+from benchmarks.common import QuietGuard, add_quiet_args, stamp, write_results
 
 
 def _sim_speed(task_name: str, steps: int, image_size: int, seed: int) -> dict:
@@ -83,22 +85,26 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=64, help="encoder batch size")
     p.add_argument("--reps", type=int, default=5, help="encoder batches timed")
     p.add_argument("--seed", type=int, default=0, help="seed")
+    add_quiet_args(p)
     args = p.parse_args()
+    guard = QuietGuard.from_args(args)
     rows = []
     for task in args.tasks:
         for threads in (1, 2):
-            r = _child("sim", task, threads, args)
+            with guard.section(threads) as timing:
+                r = _child("sim", task, threads, args)
             rows.append({"kind": "task step+render", "name": task, "threads": threads, **r,
-                         **stamp(args.seed, steps=args.steps, image_size=args.image_size)})
+                         **stamp(args.seed, steps=args.steps, image_size=args.image_size), **timing})
             print(rows[-1], flush=True)
     for enc in args.encoders:
         for threads in (1, 2):
-            r = _child("enc", enc, threads, args)
+            with guard.section(threads) as timing:
+                r = _child("enc", enc, threads, args)
             rows.append({"kind": "encoder", "name": enc, "threads": threads, **r,
-                         **stamp(args.seed, batch=args.batch, reps=args.reps, image_size=args.image_size)})
+                         **stamp(args.seed, batch=args.batch, reps=args.reps, image_size=args.image_size), **timing})
             print(rows[-1], flush=True)
-    cols = ["kind", "name", "threads", "ms_per_frame", "per_s", "tokens", "error", "machine", "load1", "seed", "commit",
-            "settings"]
+    cols = ["kind", "name", "threads", "ms_per_frame", "per_s", "tokens", "error", "loaded", "load1", "load1_end",
+            "quiet_wait_s", "machine", "seed", "commit", "settings"]
     write_results("collect_speed", rows, "Collection speed (frames/s per task, encoder images/s)",
                   notes="Steady state after one warm-up render/batch; each row measured in its own process.",
                   columns=cols)

@@ -1,4 +1,4 @@
-"""Shared benchmark plumbing: machine/commit stamps, CSV + Markdown output."""
+"""Shared benchmark plumbing: machine/commit stamps, the quiet-machine guard, CSV + Markdown output."""
 
 from __future__ import annotations
 
@@ -11,16 +11,20 @@ import numpy as np
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 from tcwm_gym.provenance import git_commit as commit, load_average, machine
 
+from benchmarks.quiet import QuietGuard, add_quiet_args, loaded_note
+
 RESULTS = Path(__file__).resolve().parent / "results"
 
 __all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows",
-           "group_rows", "mean_std", "rank"]
+           "group_rows", "mean_std", "rank", "QuietGuard", "add_quiet_args"]
 
 
 def stamp(seed: int | None, **settings: Any) -> dict[str, Any]:
     """Columns every benchmark row carries: machine, 1-min load average, seed, commit, settings.
 
-    The load average is recorded because other processes on a 2-core machine change timings.
+    The load average is recorded because other processes on a 2-core machine change timings;
+    timed rows put :meth:`QuietGuard.section`'s columns after these (its ``load1`` is the load
+    when the timed section started, not when the row was written).
     """
     return {"machine": machine(), "load1": load_average(), "seed": seed, "commit": commit(),
             "settings": " ".join(f"{k}={v}" for k, v in settings.items())}
@@ -42,9 +46,14 @@ def markdown_table(rows: list[dict[str, Any]], columns: Iterable[str] | None = N
 
 def write_results(name: str, rows: list[dict[str, Any]], title: str, notes: str = "",
                   columns: Iterable[str] | None = None) -> tuple[Path, Path]:
-    """Write ``results/<name>.csv`` and ``results/<name>.md``; both atomically."""
+    """Write ``results/<name>.csv`` and ``results/<name>.md``; both atomically.
+
+    Without ``columns`` the columns are every key of any row, in first-seen order (kept rows
+    written before a column existed lack it). Rows timed by :class:`QuietGuard` add its note.
+    """
     RESULTS.mkdir(parents=True, exist_ok=True)
-    cols = list(columns or rows[0].keys())
+    cols = list(columns or dict.fromkeys(k for r in rows for k in r))
+    notes = " ".join(n for n in (notes, loaded_note(rows)) if n)
     csv_path, md_path = RESULTS / f"{name}.csv", RESULTS / f"{name}.md"
     with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")

@@ -2,12 +2,13 @@
 
 Usage::
 
-    python -m benchmarks.train_speed [--task wall] [--target 0.10] [--skip-curves]
+    python -m benchmarks.train_speed [--task wall] [--target 0.10] [--skip-curves] [--quiet-wait 180]
 
 Two measurements, both on the task's default dataset and token cache:
 
 * ``step_time`` rows: mean wall time of one optimiser step (batch 64, collation included) of
-  every (profile, method) at 1 and 2 torch threads, after warm-up steps.
+  every (profile, method) at 1 and 2 torch threads, after warm-up steps; each is timed after the
+  quiet-machine guard (``benchmarks.quiet``) has waited for other load to settle.
 * ``time_to_nmse`` rows: a full training run per schedule in :data:`SCHEDULES`, validated
   every ``--val-every`` steps; the row records the first step (and the training minutes) at
   which the held-out one-step latent NMSE (``nmse_h1`` of ``log.csv``) reaches ``--target``.
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS, keep_row, kept_row, kept_rows, stamp, write_results
+from benchmarks.common import RESULTS, QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp, write_results
 
 SCHEDULES: dict[str, dict[str, Any]] = {
     # The trainer before the step budget existed: 12 epochs capped at one pass gave 4 920 steps on
@@ -135,7 +136,9 @@ def main() -> None:
     p.add_argument("--skip-curves", action="store_true", help="only the step-time rows")
     p.add_argument("--work-dir", default="runs/bench-train-speed", help="training runs (not committed)")
     p.add_argument("--data-dir", default="runs/defaults", help="datasets, shared with `tcwm build-default`")
+    add_quiet_args(p)
     args = p.parse_args()
+    guard = QuietGuard.from_args(args)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from tcwm_gym.defaults import RECIPES, prepare_default_data
@@ -146,11 +149,12 @@ def main() -> None:
             for threads in (1, 2):
                 key = f"step-{args.task}-{profile}-{method}-t{threads}"
                 if kept_row("train_speed", key) is None:
-                    sec = step_time(data, cache, profile, method, threads, RECIPES[args.task].frameskip,
-                                    steps=20 if profile == "cpu" else 5)
+                    with guard.section(threads) as timing:
+                        sec = step_time(data, cache, profile, method, threads, RECIPES[args.task].frameskip,
+                                        steps=20 if profile == "cpu" else 5)
                     keep_row("train_speed", key, {"kind": "step_time", "task": args.task, "profile": profile,
                                                   "method": method, "threads": threads, "s_per_step": sec,
-                                                  "steps_per_s": 1 / sec, **stamp(args.seed, batch=64)})
+                                                  "steps_per_s": 1 / sec, **stamp(args.seed, batch=64), **timing})
     if not args.skip_curves:
         for name in SCHEDULES:
             key = f"nmse-{args.task}-{name}-t{args.target}"
@@ -159,13 +163,14 @@ def main() -> None:
     rows = kept_rows("train_speed", order=lambda r: (r["kind"], r["task"], r.get("schedule", ""),
                                                       r["profile"], r["method"], r["threads"]))
     cols = ["kind", "task", "profile", "method", "threads", "schedule", "s_per_step", "steps_per_s", "target",
-            "steps_to_target", "minutes_to_target", "final_nmse_h1", "steps", "machine", "load1", "seed", "commit",
-            "settings"]
+            "steps_to_target", "minutes_to_target", "final_nmse_h1", "steps", "loaded", "load1", "load1_end",
+            "machine", "seed", "commit", "settings"]
     write_results("train_speed", rows, "Training speed (cpu profile unless stated, batch 64)", columns=cols,
                   notes="step_time: seconds per optimiser step incl. batch collation. time_to_nmse: first validation "
                         "(every --val-every steps) whose held-out latent NMSE h=1 is <= target; same model, data and "
                         "batch for every schedule, so steps_to_target ratios do not depend on machine load. "
-                        "load1 is the 1-min load average when the row was written (> 1.5: timings inflated).")
+                        "time_to_nmse: load1 is the 1-min load average when the row was written (> 1.5: timings "
+                        "inflated).")
     plot(rows, RESULTS / "train_speed.png", args.target)
 
 

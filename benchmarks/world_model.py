@@ -3,12 +3,15 @@
 Usage::
 
     python -m benchmarks.world_model [--tasks wall reacher lift] [--seeds 0 1 2] [--steps 3000]
+        [--quiet-wait 180]
 
 For every (task, variant, seed) it trains one model on the same dataset and token cache
 with the same optimiser-step budget (the recipe's learning rate and batch), evaluates it on
 the held-out episodes (``tcwm_gym.evaluation.evaluate``) and writes one row with the steps
-actually done. Finished rows are kept per budget and skipped when the script is re-run, and
-an interrupted training resumes, so the benchmark can be stopped at any time. Outputs:
+actually done; its ``train_s`` is timed after the quiet-machine guard (``benchmarks.quiet``)
+has waited for other load to settle. Finished rows are kept per budget and skipped when the
+script is re-run, and an interrupted training resumes, so the benchmark can be stopped at any
+time. Outputs:
 ``benchmarks/results/world_model.{csv,md}`` (per run), ``world_model_summary.{csv,md}``
 (mean ± std over seeds) and ``world_model.png``.
 """
@@ -24,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, rank, stamp, write_results
+from benchmarks.common import (RESULTS, QuietGuard, add_quiet_args, group_rows, keep_row, kept_row, kept_rows, mean_std,
+                               rank, stamp, write_results)
 
 VARIANTS: dict[str, dict] = {
     "tcwm": {},
@@ -62,15 +66,16 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
         return row
     if done.exists():
         return json.loads(done.read_text())
-    t0 = time.time()
     from tcwm_gym.defaults import RECIPES
 
     recipe = RECIPES[task]
     cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, steps=args.steps,
                       lr=recipe.lr, batch_size=recipe.batch_size, threads=1, vis_steps=args.vis_steps,
                       resume=(out / "train_state.pt").exists())
-    summary = train(cfg, {"frameskip": recipe.frameskip, **VARIANTS[variant]}, progress=False)
-    train_s = time.time() - t0
+    with QuietGuard.from_args(args).section(threads=1) as timing:
+        t0 = time.time()
+        summary = train(cfg, {"frameskip": recipe.frameskip, **VARIANTS[variant]}, progress=False)
+        train_s = time.time() - t0
     m = evaluate(out / "best.safetensors", data, cache=cache, out_dir=out / "eval", horizons=10, progress=False,
                  seed=seed)
     r = m["rollout"]
@@ -90,7 +95,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                a4_zc_r2_per_dim=a4["z_c_r2_per_dim"], train_s=train_s, params=int(summary["params"]),
                budget=args.steps, steps=int(summary["step"]), schedule_cut=bool(summary["schedule_cut"]),
                **stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
-                       threads=1))
+                       threads=1), **timing)
     done.write_text(json.dumps(row))
     keep_row("world_model", key, row)
     return row
@@ -110,7 +115,8 @@ def summarise(rows: list[dict]) -> list[dict]:
     out = []
     for (task, budget, variant), sel in group_rows(rows, "task", "budget", "variant").items():
         row = {"task": task, "budget": budget, "variant": variant, "seeds": len(sel), "params": sel[0]["params"],
-               "max_load1": max(r.get("load1", float("nan")) for r in sel)}
+               "max_load1": max(r.get("load1", float("nan")) for r in sel),
+               "loaded_runs": sum(bool(r.get("loaded")) for r in sel)}
         row.update({k: mean_std((r.get(k, np.nan) for r in sel), digits=3) for k in keys})
         out.append(row)
     return out
@@ -146,6 +152,7 @@ def main() -> None:
     p.add_argument("--vis-steps", type=int, default=100, help="visual decoder steps (for SSIM)")
     p.add_argument("--work-dir", default="runs/bench-wm", help="benchmark runs (not committed)")
     p.add_argument("--data-dir", default="runs/defaults", help="datasets, shared with `tcwm build-default`")
+    add_quiet_args(p)
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     os.environ.setdefault("OMP_NUM_THREADS", "1")

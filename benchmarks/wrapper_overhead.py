@@ -3,14 +3,15 @@
 Usage::
 
     python -m benchmarks.wrapper_overhead [--tasks wall reacher] [--num-envs 1 8] [--steps 200]
-        [--backends torch onnxruntime] [--rounds 5] [--no-write]
+        [--backends torch onnxruntime] [--rounds 5] [--quiet-wait 180] [--no-write]
 
 For each task and number of sub-envs it times ``step`` of (a) the plain ``TCWMTask-*`` env
 (simulate + render) and (b) the same env behind the TC-WM latent wrapper (simulate + render +
 frozen encoder + projection; one batched encoder call for all sub-envs), once per encoder
 backend, side by side in one row. The variants are timed in interleaved rounds in the same
 process (raw, torch, onnxruntime, raw, ...) and each reports its median round, so that load
-from other processes hits all of them alike and the ratios stay meaningful on a shared machine.
+from other processes hits all of them alike and the ratios stay meaningful on a shared machine;
+before each timing the quiet-machine guard (``benchmarks.quiet``) waits for other load to settle.
 Writes ``benchmarks/results/wrapper_overhead.{csv,md}`` unless ``--no-write``.
 """
 
@@ -22,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import stamp, write_results
+from benchmarks.common import QuietGuard, add_quiet_args, stamp, write_results
 
 BACKEND_COLUMNS = {"torch": "torch", "onnxruntime": "ort"}
 """Encoder backend -> the short name its columns use."""
@@ -95,7 +96,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     p.add_argument("--threads", type=int, default=1, help="torch / onnxruntime threads in the main process")
     p.add_argument("--seed", type=int, default=0, help="seed")
     p.add_argument("--no-write", action="store_true", help="print the rows only (smoke runs)")
+    add_quiet_args(p)
     args = p.parse_args(argv)
+    guard = QuietGuard.from_args(args)
     torch.set_num_threads(args.threads)  # the onnxruntime session takes the same count
     rows = []
     for task in args.tasks:
@@ -105,12 +108,13 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             for backend in args.backends:
                 variants[backend] = make_latent_vec_env(task, n, checkpoint=ckpt, vectorization_mode="sync",
                                                         encoder_backend=backend)
-            ms = time_variants(variants, args.steps, args.rounds, args.seed)
+            with guard.section(args.threads) as timing:
+                ms = time_variants(variants, args.steps, args.rounds, args.seed)
             for venv in variants.values():
                 venv.close()
             rows.append({**overhead_row(task, n, ms, args.backends),
                          **stamp(args.seed, steps=args.steps, rounds=args.rounds, threads=args.threads,
-                                 vectorization="sync", checkpoint=ckpt.name)})
+                                 vectorization="sync", checkpoint=ckpt.name), **timing})
             print(rows[-1], flush=True)
     if not args.no_write:
         write_results("wrapper_overhead", rows, "Latent-wrapper overhead (ms per vector step), both encoder backends",
