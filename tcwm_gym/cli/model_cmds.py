@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("eval", help="held-out evaluation of a checkpoint: rollout error, probes, the paper's checks, figures")
+    p = sub.add_parser("eval", help="held-out evaluation of a checkpoint: rollouts, probes, the paper's checks, figures")
     p.add_argument("checkpoint", help="checkpoint .safetensors")
     p.add_argument("dataset", help="the dataset it was trained on (validation episodes are used)")
     p.add_argument("--cache", default=None, help="token cache (default: <dataset>.<encoder>.emb.h5)")
@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the window, probe and check samples and perturbations")
     p.add_argument("--robustness", action="store_true",
                    help="also roll out from noisy / colour-jittered input frames (loads the checkpoint's encoder)")
+    p.add_argument("--encoder-path", default=None,
+                   help="with --robustness: local weights of the checkpoint's encoder (DINOv2 folder or .pth)")
     p.add_argument("--no-figures", action="store_true", help="write metrics.json and the CSVs only")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_eval)
@@ -91,7 +93,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     metrics = evaluate(args.checkpoint, args.dataset, cache=args.cache, out_dir=args.out, horizons=args.horizons,
                        max_windows=args.max_windows, seed=args.seed, progress=not args.no_progress,
-                       figures=not args.no_figures, robustness=args.robustness)
+                       figures=not args.no_figures, robustness=args.robustness, encoder_path=args.encoder_path)
     print(json.dumps({k: metrics[k] for k in ("out_dir", "summary") if k in metrics}, default=str))
     return 0
 

@@ -49,7 +49,7 @@ log = logging.getLogger(__name__)
 def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | None = None,
              out_dir: str | Path | None = None, horizons: int = 10, max_windows: int = 256, seed: int = 0,
              progress: bool = True, probe_frames: int = 20000, device: str = "cpu",
-             figures: bool = True, robustness: bool = False) -> dict[str, Any]:
+             figures: bool = True, robustness: bool = False, encoder_path: str | Path | None = None) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on the validation episodes of ``dataset``; write metrics and figures.
 
     Args:
@@ -67,6 +67,8 @@ def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | No
         figures: also draw the PNG figures (the JSON / CSV files are always written).
         robustness: also re-run the rollouts from noisy and colour-jittered input frames; this
             loads the checkpoint's frozen encoder (without it the encoder is never loaded).
+        encoder_path: local weights of that encoder (a DINOv2 folder or an EfficientNet ``.pth``)
+            when they are not in their default place; used with ``robustness`` only.
 
     Returns:
         The metrics (also in ``metrics.json``); undefined values are NaN here and ``null`` in the file.
@@ -78,7 +80,8 @@ def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | No
     if horizons < 1 or max_windows < 1 or probe_frames < 1:
         raise ValueError(f"horizons={horizons}, max_windows={max_windows}, probe_frames={probe_frames} must be >= 1")
     checkpoint = Path(checkpoint)
-    wm = load_world_model(checkpoint, load_encoder=robustness, device=device)
+    wm = load_world_model(checkpoint, load_encoder=robustness, device=device,
+                          encoder_path=encoder_path if robustness else None)
     out = Path(out_dir) if out_dir is not None else checkpoint.parent / "eval"
     cache_path = Path(cache) if cache is not None else embedding_path(dataset, wm.header["encoder"]["name"])
     with OfflineDataset(dataset) as ds, torch.inference_mode():

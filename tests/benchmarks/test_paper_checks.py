@@ -44,7 +44,8 @@ def test_main_keeps_a_row_per_model_and_writes_the_table(wm_runs, results, monke
     assert math.isnan(rows["dinowm"]["a4_zs_r2"]) and math.isfinite(rows["dinowm"]["rob_noise_ssim"])
     for r in rows.values():
         assert all(math.isfinite(r[k]) for k in ("a1_median", "a2_spearman", "rob_noise_latent_nmse"))
-        assert r["steps"] == 3 and r["seed"] == 0 and "machine" in r and "encoder=random/conv-pool2x2 16px" in r["settings"]
+        assert r["steps"] == 3 and r["seed"] == 0 and "machine" in r
+        assert "encoder=random/conv-pool2x2 16px" in r["settings"]
     assert (wm_runs / "wall" / "tcwm-s0" / "eval-checks" / "robustness.csv").exists()
     table = list(csv.DictReader((results / "paper_checks.csv").open()))
     assert len(table) == len(paper_checks.METRICS)

@@ -94,5 +94,7 @@ def test_without_the_flag_no_encoder_is_needed_and_the_check_refuses_one_missing
         with pytest.raises(CheckpointError, match="load the model with its encoder") as err:
             robustness_check(wm, ds, emb, wm.header["train"]["val_episodes"], {}, K, {})
     assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="random encoder has no weights"):  # --encoder-path reaches the loader
+        evaluate(ckpt, data, robustness=True, encoder_path=str(data), progress=False)
     assert relative_change([1.0, float("nan")], [2.0, 5.0]) == pytest.approx(-0.5)  # horizons both define
     assert math.isnan(relative_change([1.0], [0.0])) and relative_change([-2.0], [-1.0]) == pytest.approx(-1.0)
