@@ -20,8 +20,8 @@ when the cache was made by this encoder at this image size).
 
 Example:
     >>> res = robustness_check(wm, ds, emb, val_idx, by_ep, horizons=10, probes=probes)  # doctest: +SKIP
-    >>> res["relative_change"]["noise"]["ssim"]                                           # doctest: +SKIP
-    -0.031
+    >>> sorted(res["relative_change"]["noise"])                                           # doctest: +SKIP
+    ['latent_nmse', 'proprio_r2', 'ssim']
 """
 
 from __future__ import annotations
