@@ -10,20 +10,6 @@ Modules, in the order :func:`~tcwm_gym.evaluation.evaluate.evaluate` (all of ``t
 * ``report`` / ``figures`` / ``check_figures``: the CSV / JSON files and the PNG figures;
 * ``visual``: training of the visualisation-only pixel decoder (called by ``tcwm train``).
 
-Names are imported lazily, so importing one module does not import the others.
+Import from the modules themselves, e.g. ``from tcwm_gym.evaluation.evaluate import evaluate``;
+this package imports nothing, so loading one module does not load the others.
 """
-
-from __future__ import annotations
-
-import importlib
-from typing import Any
-
-_EXPORTS = {"evaluate": "tcwm_gym.evaluation.evaluate"}
-
-__all__ = list(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'tcwm_gym.evaluation' has no attribute {name!r}")
