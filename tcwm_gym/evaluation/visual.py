@@ -50,6 +50,24 @@ def visual_loss(decoder: VisualDecoder, embeddings: torch.Tensor, targets: torch
     return (err * w).sum() / (w.sum() * err.shape[-3])
 
 
+def _decoder_inputs(checkpoint: Path, tokens: torch.Tensor, proprio: np.ndarray) -> tuple[torch.Tensor, str]:
+    """What the decoder will be fed at use time: the model's reconstruction ``f_dec(q(x))`` of the tokens.
+
+    Rollout strips decode ``decode_embedding(z)``, which is smoother than the frozen tokens; a
+    decoder fitted on the raw tokens draws small objects faintly from it. Models without an
+    embedding decoder (the w/o L_rec ablation) keep the raw tokens. Returns ``(inputs, source)``.
+    """
+    from tcwm_gym.world_model.api import load_world_model
+
+    wm = load_world_model(checkpoint, load_encoder=False)
+    if wm.method != "dinowm" and wm.model.decoder is None:
+        return tokens, "tokens"
+    with torch.inference_mode():
+        out = [wm.decode_embedding(wm.encode_tokens(tokens[s : s + 512], proprio[s : s + 512])).float()
+               for s in range(0, len(tokens), 512)]
+    return torch.cat(out).clone(), "reconstructed" if wm.method != "dinowm" else "tokens"
+
+
 def train_visual_decoder(
     checkpoints: list[Path],
     dataset: str | Path,
@@ -74,14 +92,16 @@ def train_visual_decoder(
     with OfflineDataset(dataset) as ds, EmbeddingCache(cache, dataset=ds) as emb:
         # A bounded sample of training frames keeps this step to seconds on a CPU.
         rng = np.random.default_rng(seed)
-        toks, imgs = [], []
+        toks, props, imgs = [], [], []
         per_ep = max(1, 2048 // max(1, len(train_episodes)))
         for i in train_episodes:
             t = emb.tokens(ds.names[i])
             sel = np.sort(rng.choice(len(t), size=min(per_ep, len(t)), replace=False))
             toks.append(t[sel])
+            props.append(ds.episode(i, keys=("proprio",))["proprio"][sel])
             imgs.append(resize_frames(ds.group(i)["obs/rgb"][sel], image_size))
-        tokens = torch.from_numpy(np.concatenate(toks)).float()
+        tokens, source = _decoder_inputs(checkpoints[-1], torch.from_numpy(np.concatenate(toks)).float(),
+                                         np.concatenate(props))
         frames = torch.cat(imgs)
         background = frames.mean(dim=0)
         torch.manual_seed(seed)
@@ -99,7 +119,7 @@ def train_visual_decoder(
         weights, head = read_checkpoint(ck)
         weights = {k: v for k, v in weights.items() if not k.startswith(VIS_PREFIX)}
         head["visual_decoder"] = {"image_size": image_size, "channels": channels, "steps": steps,
-                                  "fg_weight": fg_weight, "train_loss": float(loss.detach())}
+                                  "fg_weight": fg_weight, "input": source, "train_loss": float(loss.detach())}
         head.pop("format", None)
         save_checkpoint(ck, {**weights, **state}, head)
     log.info("visual decoder: %d steps, train mse %.4f", steps, float(loss.detach()))
