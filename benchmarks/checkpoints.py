@@ -28,7 +28,7 @@ TARGETS: dict[str, tuple[float, float, float, float]] = {
 }
 """Per task family: latent NMSE h=1 / h=5 at most, proprio R² from the predicted latent h=1 / h=5 at least."""
 
-COLUMNS = ["task", "episodes", "frames", "train_windows", "steps", "minutes", "threads", "load1", "lr",
+COLUMNS = ["task", "episodes", "frames", "train_windows", "steps", "best_step", "minutes", "threads", "load1", "lr",
            "nmse_h1", "nmse_h5", "r2_h1", "r2_h5", "targets", "meets", "zs_dims", "d_z", "a4_zs_r2", "a4_zc_r2",
            "a4_zs_r2_per_dim", "a4_zc_r2_per_dim", "size_mb", "commit", "date"]
 
@@ -49,7 +49,8 @@ def row_of(path: Path) -> dict[str, Any]:
     vals = [math.nan if v is None else float(v) for v in vals]
     meets = vals[0] <= t[0] and vals[1] <= t[1] and vals[2] >= t[2] and vals[3] >= t[3]
     return {"task": head["task"], "episodes": size.get("episodes", head.get("recipe", {}).get("episodes")),
-            "frames": size.get("frames"), "train_windows": size.get("train_windows"), "steps": tr.get("step"),
+            "frames": size.get("frames"), "train_windows": size.get("train_windows"),
+            "steps": tr.get("steps", tr.get("step")), "best_step": tr.get("step"),
             "minutes": tr.get("minutes"), "threads": tr.get("threads"), "load1": tr.get("load1"), "lr": tr.get("lr"),
             "nmse_h1": vals[0], "nmse_h5": vals[1], "r2_h1": vals[2], "r2_h5": vals[3],
             "targets": f"<={t[0]} / <={t[1]} / >={t[2]} / >={t[3]}", "meets": bool(meets),
@@ -72,8 +73,9 @@ def main() -> None:
                   notes="nmse = open-loop latent MSE / latent variance at h model steps; r2 = R² of a proprio probe "
                         "fitted on encoded training latents, applied to predicted latents; targets = NMSE h1 / h5 "
                         "at most, R² h1 / h5 at least; zs_dims = the z^s block selected (of d_z); a4 = ridge R² of "
-                        "z^s / z^c -> proprio, 5 folds by episode. Rows without steps/commit predate the step "
-                        "budget (headers of the old trainer).")
+                        "z^s / z^c -> proprio, 5 folds by episode; steps = the budget, best_step = the step of "
+                        "the shipped (lowest validation loss) checkpoint; minutes and load1 at that step. Rows "
+                        "without commit predate the step budget (headers of the old trainer).")
 
 
 if __name__ == "__main__":

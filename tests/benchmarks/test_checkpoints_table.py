@@ -23,7 +23,7 @@ def test_row_reads_provenance_and_judges_targets(wall_checkpoint, tmp_path):
                          a4_partial_alignment={"z_s_r2": 0.8, "z_c_r2": 0.5, "z_s_r2_per_dim": 0.2,
                                                "z_c_r2_per_dim": 0.04})
     row = row_of(good)
-    assert row["task"] == "wall" and row["meets"] and row["steps"] == 4 and row["episodes"] == 5
+    assert row["task"] == "wall" and row["meets"] and row["steps"] == row["best_step"] == 4 and row["episodes"] == 5
     assert row["zs_dims"] == len(read_checkpoint(good)[1]["task_dims"]) and row["a4_zs_r2"] == 0.8
     assert row["commit"] and row["date"] and row["size_mb"] > 0
     bad = _with_heldout(ckpt, tmp_path / "bad.safetensors", latent_nmse_h1=0.05, latent_nmse_h5=0.5,
