@@ -47,6 +47,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     torch.set_num_threads(1)
+    load_start = os.getloadavg()[0]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     console = Console()
@@ -123,8 +124,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     console.print(table)
     console.print(f"plots: {run / 'eval' / 'rollout_strip.png'}, {run / 'eval' / 'training_curves.png'}, "
                   f"{out / 'plan' / 'episodes.png'}")
+    from tcwm_gym.provenance import provenance
+
     (out / "demo_result.json").write_text(json.dumps(
-        {"heldout": s, "task_dims": metrics["task_dims"],
+        {"heldout": s, "task_dims": metrics["task_dims"], "provenance": provenance(load1_start=load_start),
+         "settings": {k: v for k, v in vars(args).items() if k != "func"},
          "cem": {k: v for k, v in plan.items() if k != "config"},
          "random": {k: v for k, v in rand.items() if k != "config"}, "times_s": times}, indent=2, default=str))
     return 0
