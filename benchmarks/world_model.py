@@ -22,7 +22,6 @@ import argparse
 import json
 import logging
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -73,9 +72,10 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                       lr=recipe.lr, batch_size=recipe.batch_size, threads=1, vis_steps=args.vis_steps,
                       resume=(out / "train_state.pt").exists())
     with QuietGuard.from_args(args).section(threads=1) as timing:
-        t0 = time.time()
         summary = train(cfg, {"frameskip": recipe.frameskip, **VARIANTS[variant]}, progress=False)
-        train_s = time.time() - t0
+    # The trainer's own clock, summed over resumed segments and without the visual decoder, so an
+    # interrupted and resumed run reports its whole training time.
+    train_s = summary["minutes"] * 60
     m = evaluate(out / "best.safetensors", data, cache=cache, out_dir=out / "eval", horizons=10, progress=False,
                  seed=seed)
     r = m["rollout"]
