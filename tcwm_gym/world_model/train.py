@@ -233,8 +233,11 @@ class Trainer:
         state_path = self.out / "train_state.pt"
         if not state_path.exists():
             raise FileNotFoundError(f"nothing to resume in {self.out} (no train_state.pt); drop --resume")
+        from tcwm_gym.world_model.api import VIS_PREFIX
+
         weights, _ = read_checkpoint(self.out / "last.safetensors")
-        self.model.load_state_dict(weights)
+        # A finished run's checkpoints also hold the visualisation decoder, which is not part of the model.
+        self.model.load_state_dict({k: v for k, v in weights.items() if not k.startswith(VIS_PREFIX)})
         st = torch.load(state_path, weights_only=False)
         self.opt.load_state_dict(st["opt"])
         self.step, self.best_val = st["step"], st["best_val"]

@@ -83,6 +83,15 @@ def test_resume_continues_bit_for_bit(dot_dataset, tmp_path):
     assert resumed["val"] == pytest.approx(full["val"])
 
 
+def test_resuming_a_finished_run_with_a_visual_decoder(dot_dataset, tmp_path):
+    ds, cache = dot_dataset
+    first = train(_cfg(ds, cache, tmp_path / "run", steps=5, vis_steps=3), SMALL, progress=False)
+    again = train(_cfg(ds, cache, tmp_path / "run", steps=5, vis_steps=3, resume=True), progress=False)
+    assert first["step"] == again["step"] == 5
+    _, head = read_checkpoint(tmp_path / "run" / "best.safetensors")
+    assert head["visual_decoder"]["steps"] == 3
+
+
 def test_group_sparsity_zeroes_whole_columns(dot_dataset, tmp_path):
     """The L2,1 proximal step sets whole columns of W_g exactly to 0; elementwise L1 does not."""
     from tcwm_gym.world_model.api import load_world_model
