@@ -207,3 +207,27 @@ def test_make_vec_on_registered_id_gives_the_batched_wrapper(ckpt):
         ref.close()
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("task", ["wall", "pointmaze", "reacher"])
+def test_rebuilt_shipped_checkpoints_select_a_strict_zs_block(task):
+    """The rebuilt default checkpoints' z^s is a strict block, so latent="task" differs from "pooled"."""
+    from tcwm_gym.envs.model_source import default_checkpoint
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    head = read_header(default_checkpoint(task))
+    dims, d_z, d_s = head["task_dims"], head["model"]["d_z"], head["model"]["d_s"]
+    assert 0 < len(dims) <= d_s < d_z
+    env_id = {"wall": "TCWM-Wall-v0", "pointmaze": "TCWM-PointMaze-v0", "reacher": "TCWM-Reacher-v0"}[task]
+    if task != "wall":
+        return  # the simulators of the other two are exercised by the slow registration tests
+    task_env = gym.make(env_id, latent="task")
+    pooled_env = gym.make(env_id, latent="pooled")
+    try:
+        zs, _ = task_env.reset(seed=0)
+        z, _ = pooled_env.reset(seed=0)
+        assert zs.shape == (len(dims),) and z.shape == (d_z,)
+        np.testing.assert_allclose(zs, z[dims], rtol=1e-5, atol=1e-6)
+    finally:
+        task_env.close()
+        pooled_env.close()
