@@ -94,8 +94,8 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                a4_zs_r2=a4["z_s_r2"], a4_zc_r2=a4["z_c_r2"], a4_zs_r2_per_dim=a4["z_s_r2_per_dim"],
                a4_zc_r2_per_dim=a4["z_c_r2_per_dim"], train_s=train_s, params=int(summary["params"]),
                budget=args.steps, steps=int(summary["step"]), schedule_cut=bool(summary["schedule_cut"]),
-               **stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
-                       threads=1), **timing)
+               **{**stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
+                          threads=1), **timing})  # the guard's load columns (start and end of training) win
     done.write_text(json.dumps(row))
     keep_row("world_model", key, row)
     return row
