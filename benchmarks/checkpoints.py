@@ -8,17 +8,22 @@ Every shipped checkpoint (``tcwm_gym/assets/checkpoints/<task>.safetensors``, bu
 ``tcwm build-default``) carries its recipe, its training provenance (steps, minutes, threads,
 load, commit, date, dataset size) and its held-out metrics (``tcwm eval`` on the validation
 episodes). This script collects them into ``results/checkpoints.{csv,md}`` with one column per
-target of the world-model issue, so the README's checkpoint table has a row to point at.
+target of the world-model issue, so the README's checkpoint table has a row to point at. The
+validation curve of each build that produced a shipped checkpoint (``runs/defaults/<task>/run/log.csv``)
+is kept as ``results/checkpoint_curves/<task>_val.csv``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
 import math
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import write_results
+from benchmarks.common import RESULTS, write_results
+from tcwm_gym.atomic import atomic_path
 
 TARGETS: dict[str, tuple[float, float, float, float]] = {
     "navigation": (0.10, 0.35, 0.95, 0.85),
@@ -60,14 +65,37 @@ def row_of(path: Path) -> dict[str, Any]:
             "size_mb": round(path.stat().st_size / 2**20, 2), "commit": tr.get("commit"), "date": tr.get("date")}
 
 
+def keep_curve(task: str, log_csv: Path) -> Path | None:
+    """Copy the validation rows of a build's ``log.csv`` (step, minutes, nmse_h1, total) to the results."""
+    if not log_csv.exists():
+        return None
+    with log_csv.open(newline="") as fh:
+        rows = [{k: r.get(k, "") for k in ("step", "minutes", "nmse_h1", "total")}
+                for r in csv.DictReader(fh) if r.get("split") == "val"]
+    out = RESULTS / "checkpoint_curves" / f"{task}_val.csv"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp, tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["step", "minutes", "nmse_h1", "total"])
+        w.writeheader()
+        w.writerows(rows)
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dir", default=None, help="checkpoint folder (default: the package's assets/checkpoints)")
+    p.add_argument("--runs", default="runs/defaults", help="`tcwm build-default` work dir whose training curves are kept")
     args = p.parse_args()
     from tcwm_gym.tasks import TASKS
 
     folder = Path(args.dir) if args.dir else Path(__file__).resolve().parent.parent / "tcwm_gym/assets/checkpoints"
     rows = [row_of(folder / f"{t}.safetensors") for t in TASKS if (folder / f"{t}.safetensors").exists()]
+    for r in rows:
+        # Only a run that produced the shipped weights: its header's commit and date match.
+        run = Path(args.runs) / r["task"] / "run"
+        if r["date"] and (run / "best.json").exists() and json.loads((run / "best.json").read_text()).get(
+                "train", {}).get("date") == r["date"]:
+            keep_curve(r["task"], run / "log.csv")
     write_results("checkpoints", rows, "Shipped default checkpoints (held-out episodes, from their headers)",
                   columns=COLUMNS,
                   notes="nmse = open-loop latent MSE / latent variance at h model steps; r2 = R² of a proprio probe "
