@@ -36,3 +36,18 @@ def test_missing_metrics_never_meet_the_targets(wall_checkpoint):
     row = row_of(ckpt)
     assert math.isnan(row["nmse_h1"]) and not row["meets"]
     assert set(TARGETS) == {"navigation", "pushing", "dmc", "manipulation"}
+
+
+def test_keep_curve_copies_only_validation_rows(tmp_path, monkeypatch):
+    import csv
+
+    from benchmarks import checkpoints
+
+    monkeypatch.setattr(checkpoints, "RESULTS", tmp_path / "results")
+    log = tmp_path / "log.csv"
+    log.write_text("split,passes,step,minutes,lr,nmse_h1,total\n"
+                   "train,0.1,10,0.1,0.001,,1.0\nval,0.2,20,0.2,,0.5,0.9\nval,0.4,40,0.4,,0.3,0.7\n")
+    out = checkpoints.keep_curve("wall", log)
+    rows = list(csv.DictReader(out.open()))
+    assert [r["step"] for r in rows] == ["20", "40"] and rows[-1]["nmse_h1"] == "0.3"
+    assert checkpoints.keep_curve("wall", tmp_path / "missing.csv") is None
