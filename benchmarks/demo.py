@@ -41,7 +41,7 @@ def row_from(result: dict[str, Any], seed: int) -> dict[str, Any]:
             "time_per_plan_s": cem["time_per_plan_s"], "load1_start": load_start, "load1_end": load_end,
             # Unknown load (a result written before the demo recorded it) is not claimed quiet.
             "loaded": bool(max(load_start, load_end) > 1.5) if math.isfinite(load_start + load_end) else None,
-            **stamp(seed, **result.get("settings", {}))}
+            **stamp(seed, **{k: v for k, v in result.get("settings", {}).items() if k != "seed"})}
 
 
 def main() -> None:

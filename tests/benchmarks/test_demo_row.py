@@ -10,7 +10,8 @@ def _result(load_start=None, load_end=None):
            "time_per_plan_s": 1.5, "settings": {"max_steps": 200, "horizon": 10}}
     res = {"cem": run, "random": {**run, "successes": 0, "success_rate": 0.0, "success_ci95": [0.0, 0.28]},
            "heldout": {"latent_nmse_h1": 0.1, "latent_nmse_h5": 0.13, "state_r2_proprio_h1": 0.98},
-           "task_dims": list(range(16)), "times_s": {"collect": 10.0, "train": 200.0}}
+           "task_dims": list(range(16)), "times_s": {"collect": 10.0, "train": 200.0},
+           "settings": {"seed": 0, "episodes": 160, "steps": 1500}}
     if load_start is not None:
         res["provenance"] = {"load1_start": load_start}
         res["load1_end"] = load_end
