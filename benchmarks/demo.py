@@ -17,11 +17,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 from benchmarks.common import keep_row, kept_rows, stamp, write_results
+from tcwm_gym.provenance import load_average
 
 
 def row_from(result: dict[str, Any], seed: int) -> dict[str, Any]:
@@ -57,7 +57,7 @@ def main() -> None:
         if tcwm(["demo", "--out", str(out), "--seed", str(args.seed)]) != 0:
             raise SystemExit("tcwm demo failed")
         result = json.loads(result_path.read_text())
-        result["load1_end"] = os.getloadavg()[0]
+        result["load1_end"] = load_average()
         result_path.write_text(json.dumps(result, indent=2))
     result = json.loads(result_path.read_text())
     keep_row("demo", f"{out.name}-s{args.seed}", row_from(result, args.seed))

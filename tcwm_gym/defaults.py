@@ -89,23 +89,22 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     Each stage is skipped when its output already exists, so an interrupted build resumes.
     """
     from tcwm_gym.envs.model_source import default_checkpoint
-    from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
+    from tcwm_gym.world_model.checkpoint import read_checkpoint, read_header, save_checkpoint
     from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
 
     data, cache = prepare_default_data(task, work_dir, seed, progress, **recipe_overrides)
     recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
     run = Path(work_dir) / task / "run"
-    cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
-                      batch_size=recipe.batch_size, threads=1, vis_steps=recipe.vis_steps,
-                      resume=(run / "train_state.pt").exists())
     if not (run / "best.safetensors").exists() or not (run / "best.json").exists():
+        cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
+                          batch_size=recipe.batch_size, threads=1, vis_steps=recipe.vis_steps,
+                          resume=(run / "train_state.pt").exists())
         train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
-    elif "visual_decoder" not in read_checkpoint(run / "best.safetensors")[1] and recipe.vis_steps > 0:
+    elif "visual_decoder" not in (head := read_header(run / "best.safetensors")) and recipe.vis_steps > 0:
         # A finished run whose pictures were never fitted (trained with --vis-steps 0).
         from tcwm_gym.evaluation.visual import train_visual_decoder
 
-        head = read_checkpoint(run / "best.safetensors")[1]
         ckpts = [run / n for n in ("last.safetensors", "best.safetensors")]
         train_visual_decoder(ckpts, data, cache, head["train"]["train_episodes"], steps=recipe.vis_steps, seed=seed,
                              progress=progress)

@@ -41,13 +41,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
     from tcwm_gym.data.collect import CollectConfig, collect
     from tcwm_gym.data.embed import embed_dataset, embedding_path
+    from tcwm_gym.defaults import RECIPES
     from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.provenance import load_average, provenance
     from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     torch.set_num_threads(1)
-    load_start = os.getloadavg()[0]
+    load_start = load_average()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     console = Console()
@@ -71,7 +73,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     run = out / "run"
     if not (run / "best.safetensors").exists():
         console.rule("3/6 train: TC-WM, cpu profile")
-        train(TrainConfig(dataset=str(data), out=str(run), seed=args.seed, steps=args.steps, lr=2e-3,
+        train(TrainConfig(dataset=str(data), out=str(run), seed=args.seed, steps=args.steps, lr=RECIPES["wall"].lr,
                           val_every=max(1, min(250, args.steps)), vis_steps=args.vis_steps, threads=1,
                           resume=(run / "train_state.pt").exists()))
     ckpt = run / "best.safetensors"
@@ -124,8 +126,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     console.print(table)
     console.print(f"plots: {run / 'eval' / 'rollout_strip.png'}, {run / 'eval' / 'training_curves.png'}, "
                   f"{out / 'plan' / 'episodes.png'}")
-    from tcwm_gym.provenance import provenance
-
     (out / "demo_result.json").write_text(json.dumps(
         {"heldout": s, "task_dims": metrics["task_dims"], "provenance": provenance(load1_start=load_start),
          "settings": {k: v for k, v in vars(args).items() if k != "func"},

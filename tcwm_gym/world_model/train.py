@@ -381,7 +381,7 @@ class Trainer:
         return {k: float(v) for k, v in terms.items()}
 
 
-_LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "total", "z_dyn", "s_dyn", "align", "rec", "l1", "bc"]
+_LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "total", "z_dyn", "s_dyn", "align", "rec", "bc"]
 
 
 def _csv_writer(fh: Any, row: dict[str, Any], header: bool) -> csv.DictWriter:
