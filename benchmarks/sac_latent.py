@@ -1,14 +1,23 @@
-"""SAC on TC-WM latents vs raw frozen embeddings vs pixels (CnnPolicy) vs true state.
+"""SAC on TC-WM latents (pooled and task part) vs raw frozen embeddings vs pixels (CnnPolicy) vs true state.
 
 Usage::
 
-    python -m benchmarks.sac_latent [--tasks reacher cheetah] [--seeds 0 1] [--steps 5000]
+    python -m benchmarks.sac_latent [--tasks reacher cheetah] [--seeds 0 1]
+        [--steps reacher=100000 cheetah=50000 | --steps 5000] [--eval-every 5000] [--checkpoint-every 10000]
 
 Every row is one SAC run with the same simulator, reward, number of environment steps,
-seed and SAC hyper-parameters; only the observation differs. Finished runs are reused when
-re-run. Outputs ``benchmarks/results/sac_latent.{csv,md}`` (final deterministic return per
-run), ``sac_latent_summary.{csv,md}`` (mean ± std over seeds) and ``sac_latent.png``
-(learning curves).
+seed and SAC hyper-parameters (1 gradient step per env step, replay = the run's env steps up
+to 1e6); only the observation differs: ``latent`` (pooled TC-WM latent), ``latent_task``
+(its task part, ``--latent task``), ``embedding``, ``pixels`` (``--frame-stack`` frames of
+``--pixel-size`` px, channel-first) and ``state``. Finished runs are reused when re-run, and
+an interrupted run continues from its last checkpoint (``agents.sac``, every
+``--checkpoint-every`` env steps). Each row records its cost (``wall_s``, summed over resumed
+sessions, and ``s_per_1k_steps``) and the load average at its start and end (after the
+``--quiet-wait`` guard). Outputs ``benchmarks/results/sac_latent.{csv,md}`` (final
+deterministic return per run), ``sac_latent_summary.{csv,md}`` (mean ± std over seeds) and
+``sac_latent.png`` (learning curves). Pixel replay buffers are large: ``9 x 84 x 84`` bytes
+per observation, stored twice per transition (about 13 GB at 100k steps), and each
+checkpoint writes the whole buffer.
 """
 
 from __future__ import annotations
@@ -16,38 +25,70 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, group_rows, keep_row, kept_row, kept_rows, mean_std, stamp, write_results
+from benchmarks.common import (RESULTS, QuietGuard, add_quiet_args, group_rows, keep_row, kept_row, kept_rows,
+                               mean_std, stamp, write_results)
 
-OBS = ["latent", "embedding", "pixels", "state"]
+OBS = ["latent", "latent_task", "embedding", "pixels", "state"]
+OBS_CONFIG = {"latent_task": {"obs": "latent", "latent": "task"}}
+"""Observation kinds that are not an ``agents.sac --obs`` value of the same name."""
+DEFAULT_STEPS = {"reacher": 100_000, "cheetah": 50_000}
+MAX_BUFFER = 1_000_000
 
 
-def run_one(task: str, obs: str, seed: int, args: argparse.Namespace) -> dict:
+def parse_steps(values: list[str], tasks: list[str]) -> dict[str, int]:
+    """Env steps per task from ``--steps``: ``N`` sets every task, ``TASK=N`` one task (later wins).
+
+    Raises:
+        ValueError: a malformed entry, or a task left without a budget.
+    """
+    steps: dict[str, int] = {}
+    for v in values:
+        task, sep, n = v.rpartition("=")
+        if not n.isdigit() or int(n) < 1 or (sep and not task):
+            raise ValueError(f"--steps {v!r}: expected N or TASK=N with N >= 1")
+        steps.update({task: int(n)} if sep else dict.fromkeys(tasks, int(n)))
+    if missing := [t for t in tasks if t not in steps]:
+        raise ValueError(f"no --steps for {', '.join(missing)}: pass --steps {missing[0]}=N (or --steps N for all)")
+    return steps
+
+
+def run_one(task: str, obs: str, seed: int, steps: int, args: argparse.Namespace) -> dict:
     from agents.sac import SACConfig, train_sac
 
-    key = f"{task}-{obs}-s{seed}-{args.steps}steps"
+    key = f"{task}-{obs}-s{seed}-{steps}steps"
     if (row := kept_row("sac_latent", key)) is not None:
         return row
-    out = Path(args.work_dir) / task / f"{obs}-s{seed}"
+    out = Path(args.work_dir) / task / f"{obs}-s{seed}-{steps}steps"
     done = out / "bench.json"
-    if done.exists():
+    if done.exists():  # a finished run whose kept row was removed
         row = json.loads(done.read_text())
-        if row.get("env_steps") == args.steps:  # a finished run whose kept row was removed; other budgets rerun
-            keep_row("sac_latent", key, row)
-            return row
-    cfg = SACConfig(task=task, obs=obs, total_steps=args.steps, learning_starts=min(1000, args.steps // 5),
-                    eval_every=max(1, args.steps // 4), eval_episodes=args.eval_episodes, seed=seed, out=str(out),
-                    progress=False, max_episode_steps=args.episode_steps, buffer_size=args.steps)
-    t0 = time.time()
-    res = train_sac(cfg)
-    row = {"task": task, "obs": obs, "seed": seed, "env_steps": args.steps, "final_return": res["final_return"],
-           "curve": json.dumps(res["curve"]), "wall_s": time.time() - t0,
-           **stamp(seed, env_steps=args.steps, episode_steps=args.episode_steps, eval_episodes=args.eval_episodes,
-                   sac="sb3-defaults batch256 lr3e-4")}
+        keep_row("sac_latent", key, row)
+        return row
+    obs_kw = OBS_CONFIG.get(obs, {"obs": obs})
+    frame_stack = args.frame_stack if obs == "pixels" else 1
+    settings = dict(env_steps=steps, episode_steps=args.episode_steps, eval_every=args.eval_every,
+                    eval_episodes=args.eval_episodes, learning_starts=min(1000, steps // 5),
+                    buffer_size=min(steps, MAX_BUFFER), gradient_steps=args.gradient_steps, batch_size=256,
+                    learning_rate=3e-4)
+    cfg = SACConfig(task=task, **obs_kw, seed=seed, total_steps=steps, learning_starts=settings["learning_starts"],
+                    eval_every=args.eval_every, eval_episodes=args.eval_episodes, out=str(out), progress=False,
+                    max_episode_steps=args.episode_steps, buffer_size=settings["buffer_size"],
+                    batch_size=settings["batch_size"], learning_rate=settings["learning_rate"],
+                    gradient_steps=args.gradient_steps, checkpoint_every=args.checkpoint_every,
+                    pixel_size=args.pixel_size, frame_stack=frame_stack)
+    if obs == "pixels":
+        settings.update(pixel_size=args.pixel_size, frame_stack=frame_stack)
+    with QuietGuard.from_args(args).section(threads=1) as timing:
+        res = train_sac(cfg)
+    wall_s = res["wall_s"]  # the run's own clock, summed over resumed sessions
+    row = {"task": task, "obs": obs, "seed": seed, "env_steps": steps, "final_return": res["final_return"],
+           "curve": json.dumps(res["curve"]), "wall_s": wall_s, "s_per_1k_steps": wall_s / steps * 1000,
+           "resumed_from": res["resumed_from"],
+           **{**stamp(seed, **settings, sac="sb3-defaults"), **timing}}  # the guard's load columns (start, end) win
     done.write_text(json.dumps(row))
     keep_row("sac_latent", key, row)
     return row
@@ -83,31 +124,46 @@ def plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--tasks", nargs="+", default=["reacher", "cheetah"], help="DMC tasks")
-    p.add_argument("--obs", nargs="+", default=OBS, help="observation kinds")
+    p.add_argument("--tasks", nargs="+", default=list(DEFAULT_STEPS), help="DMC tasks")
+    p.add_argument("--obs", nargs="+", default=OBS, choices=OBS, help="observation kinds")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="seeds")
-    p.add_argument("--steps", type=int, default=5000, help="environment steps per run (equal for all)")
+    p.add_argument("--steps", nargs="+", default=[f"{t}={n}" for t, n in DEFAULT_STEPS.items()],
+                   help="environment steps per run: N for every task, or TASK=N entries (equal for all observations)")
     p.add_argument("--episode-steps", type=int, default=250, help="episode length (task steps, action repeat 2)")
-    p.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
+    p.add_argument("--eval-every", type=int, default=5000, help="evaluate every this many env steps")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
+    p.add_argument("--gradient-steps", type=int, default=1, help="SAC gradient steps per env step (every observation)")
+    p.add_argument("--checkpoint-every", type=int, default=10_000,
+                   help="save model + replay buffer every this many env steps (resume point; 0: never)")
+    p.add_argument("--pixel-size", type=int, default=84, help="frame side for the pixels observation")
+    p.add_argument("--frame-stack", type=int, default=3, help="frames stacked for the pixels observation")
     p.add_argument("--work-dir", default="runs/bench-sac", help="run folders (not committed)")
-    args = p.parse_args()
+    add_quiet_args(p)
+    args = p.parse_args(argv)
+    try:
+        steps = parse_steps(args.steps, args.tasks)
+    except ValueError as exc:
+        p.error(str(exc))
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     for task in args.tasks:
         for seed in args.seeds:
             for obs in args.obs:
-                row = run_one(task, obs, seed, args)
+                row = run_one(task, obs, seed, steps[task], args)
                 logging.info("%s %s seed %d: final return %.1f", task, obs, seed, row["final_return"])
                 _write(kept_rows("sac_latent", order=_order))  # every kept row, current after each run
 
 
 def _write(rows: list[dict]) -> None:
-    cols = ["task", "obs", "seed", "env_steps", "final_return", "wall_s", "machine", "load1", "commit", "settings"]
+    cols = ["task", "obs", "seed", "env_steps", "final_return", "wall_s", "s_per_1k_steps", "machine", "load1",
+            "load1_end", "loaded", "commit", "settings"]
     write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
                   notes="Rows with the same task and env_steps share simulator, reward, episode length (settings), "
                         "SAC hyper-parameters and seeds; only the observation differs. Env steps are agent steps "
-                        "(action repeat 2). final_return: deterministic policy on a separate eval env.", columns=cols)
+                        "(action repeat 2). final_return: deterministic policy on a separate eval env. wall_s: the "
+                        "run's own clock (training and evaluations, summed over resumed sessions); load1 / "
+                        "load1_end: 1-min load average when it started / ended.", columns=cols)
     summ = []
     for (task, steps, obs), sel in group_rows(rows, "task", "env_steps", "obs").items():
         # Area under the learning curve: less noisy than the last evaluation alone.
@@ -115,11 +171,13 @@ def _write(rows: list[dict]) -> None:
         summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(sel),
                      "return": mean_std((r["final_return"] for r in sel), digits=1),
                      "curve_mean_return": mean_std(auc, digits=1),
-                     "wall_s_mean": float(np.mean([r["wall_s"] for r in sel]))})
+                     "wall_s_mean": float(np.mean([r["wall_s"] for r in sel])),
+                     "s_per_1k_steps_mean": float(np.mean([r["wall_s"] for r in sel])) / steps * 1000})
     write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds",
                   notes="return: the last evaluation; curve_mean_return: the mean over all evaluations of the run "
                         "(area under the learning curve), then mean ± std over seeds.")
     plot(rows, RESULTS / "sac_latent.png")
+
 
 if __name__ == "__main__":
     main()

@@ -79,3 +79,117 @@ def test_embedding_observation_on_onnxruntime(tmp_path, wall_checkpoint, monkeyp
     assert env.encoder.backend == "onnxruntime"
     obs, _ = env.reset(seed=0)
     assert obs.shape == (320,) and obs.dtype == np.float32
+
+
+# --- resumable runs (checkpoints under OUT/ckpt) ---
+
+
+class _Crash(Exception):
+    pass
+
+
+def _resume_cfg(tmp_path, name="run", **kw):
+    base = dict(total_steps=300, checkpoint_every=100, eval_every=100, learning_starts=50, batch_size=8,
+                max_episode_steps=20, out=str(tmp_path / name))
+    base.update(kw)
+    return _cfg(tmp_path, None, "state", **base)
+
+
+def _crash_after_checkpoint(monkeypatch, step):
+    """Make the run raise right after its checkpoint at ``step`` is saved (a kill at that point)."""
+    import agents.sac as sac
+
+    real = sac.save_checkpoint
+
+    def save_then_crash(model, ckpt, state):
+        real(model, ckpt, state)
+        if state["num_timesteps"] == step:
+            raise _Crash
+
+    monkeypatch.setattr(sac, "save_checkpoint", save_then_crash)
+
+
+def test_killed_run_resumes_from_its_last_checkpoint(tmp_path, monkeypatch):
+    from stable_baselines3 import SAC
+
+    whole = train_sac(_resume_cfg(tmp_path, "whole"))
+    with monkeypatch.context() as m:
+        _crash_after_checkpoint(m, 200)
+        with pytest.raises(_Crash):
+            train_sac(_resume_cfg(tmp_path))
+    run = tmp_path / "run"
+    assert json.loads((run / "ckpt" / "state.json").read_text())["num_timesteps"] == 200
+    assert (run / "evaluations.csv").read_text().splitlines()[1:][-1].startswith("200,")  # the curve so far survived
+    assert not (run / "model.zip").exists()
+    res = train_sac(_resume_cfg(tmp_path))
+    steps = [c["step"] for c in res["curve"]]
+    assert res["resumed_from"] == 200 and res["num_timesteps"] == 300
+    assert steps == [c["step"] for c in whole["curve"]] == [100, 200, 300]
+    assert all(a < b for a, b in zip(steps, steps[1:]))
+    assert SAC.load(run / "model.zip").num_timesteps == 300
+    assert not (run / "ckpt").exists()  # deleted once finished
+    assert res["wall_s"] >= res["curve"][0]["wall_s"] > 0
+
+
+def test_finished_run_returns_its_curve_without_training(tmp_path, monkeypatch):
+    from stable_baselines3 import SAC
+
+    first = train_sac(_resume_cfg(tmp_path, total_steps=100, checkpoint_every=50, eval_every=50))
+    monkeypatch.setattr(SAC, "learn", lambda *a, **k: pytest.fail("a finished run trained again"))
+    again = train_sac(_resume_cfg(tmp_path, total_steps=100, checkpoint_every=50, eval_every=50))
+    assert [c["step"] for c in again["curve"]] == [50, 100]
+    assert again["final_return"] == pytest.approx(first["final_return"])
+
+
+def test_corrupt_checkpoint_is_one_line_naming_the_fix(tmp_path, monkeypatch, capsys):
+    from tcwm_gym.errors import CheckpointError
+
+    cfg = _resume_cfg(tmp_path, total_steps=200)
+    with monkeypatch.context() as m:
+        _crash_after_checkpoint(m, 100)
+        with pytest.raises(_Crash):
+            train_sac(cfg)
+    ckpt = tmp_path / "run" / "ckpt"
+    (ckpt / "state.json").write_text('{"num_timesteps": 1')  # truncated
+    with pytest.raises(CheckpointError, match=f"delete {ckpt} to restart"):
+        train_sac(cfg)
+    (ckpt / "state.json").write_text('{"num_timesteps": 100, "curve": []}')
+    (ckpt / "replay_buffer.pkl").write_bytes(b"\x80\x05trunc")
+    assert main(["--task", "wall", "--obs", "state", "--total-steps", "200", "--checkpoint-every", "100",
+                 "--eval-every", "100", "--learning-starts", "50", "--batch-size", "8", "--eval-episodes", "1",
+                 "--max-episode-steps", "20", "--pixel-size", "36", "--buffer-size", "1000",
+                 "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.endswith(f"delete {ckpt} to restart the run") and "unreadable" in err
+
+
+def test_resuming_with_another_config_is_refused(tmp_path, monkeypatch):
+    from tcwm_gym.errors import CheckpointError
+
+    with monkeypatch.context() as m:
+        _crash_after_checkpoint(m, 100)
+        with pytest.raises(_Crash):
+            train_sac(_resume_cfg(tmp_path, total_steps=200))
+    with pytest.raises(CheckpointError, match=r"holds another run \(seed=0 \(now 1\), batch_size=8 \(now 16\)\)"):
+        train_sac(_resume_cfg(tmp_path, total_steps=200, seed=1, batch_size=16))
+    res = train_sac(_resume_cfg(tmp_path, total_steps=200, seed=1, resume=False))  # --no-resume starts over
+    assert res["resumed_from"] == 0 and res["num_timesteps"] == 200
+
+
+def test_pixel_frame_stack_is_channel_first_for_cnn_policy(tmp_path):
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.env_checker import check_env
+
+    cfg = _cfg(tmp_path, None, "pixels", frame_stack=3)
+    env = make_env(cfg)
+    assert env.observation_space.shape == (9, 36, 36) and env.observation_space.dtype == np.uint8
+    first, _ = env.reset(seed=0)
+    nxt, *_ = env.step(env.action_space.sample())
+    assert nxt.shape == (9, 36, 36) and np.array_equal(nxt[3:6], first[6:9])  # frames shift by one slot
+    check_env(env)
+    model = SAC("CnnPolicy", env, buffer_size=50, batch_size=4, learning_starts=5)
+    assert model.observation_space.shape == (9, 36, 36)  # taken as is: no VecTransposeImage
+    model.learn(10)
+    assert model.predict(first, deterministic=True)[0].shape == env.action_space.shape
+    with pytest.raises(ValueError, match="frame_stack"):
+        make_env(_cfg(tmp_path, None, "state", frame_stack=3))

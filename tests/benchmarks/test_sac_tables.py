@@ -27,3 +27,47 @@ def test_summary_groups_by_task_budget_and_observation(tmp_path, monkeypatch):
                    ("100", "state"): ("1", "50.0 ± nan (n=1)", "37.5 ± nan (n=1)"),
                    ("200", "latent"): ("1", "99.0 ± nan (n=1)", "74.2 ± nan (n=1)")}
     assert (tmp_path / "sac_latent.png").stat().st_size > 0
+
+
+def test_steps_per_task_and_for_all():
+    import pytest
+
+    tasks = ["reacher", "cheetah"]
+    assert sac_latent.parse_steps(["reacher=100000", "cheetah=50000"], tasks) == {"reacher": 100000, "cheetah": 50000}
+    assert sac_latent.parse_steps(["5000"], tasks) == {"reacher": 5000, "cheetah": 5000}
+    assert sac_latent.parse_steps(["5000", "cheetah=7"], tasks) == {"reacher": 5000, "cheetah": 7}
+    with pytest.raises(ValueError, match="no --steps for cheetah: pass --steps cheetah=N"):
+        sac_latent.parse_steps(["reacher=10"], tasks)
+    with pytest.raises(ValueError, match="expected N or TASK=N"):
+        sac_latent.parse_steps(["reacher=x"], tasks)
+
+
+def test_run_rows_record_cost_load_and_the_settings_each_observation_gets(tmp_path, monkeypatch):
+    import argparse
+
+    import agents.sac
+
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    seen = {}
+
+    def fake_train(cfg):
+        seen[cfg.out.rsplit("/", 1)[-1]] = cfg
+        curve = [{"step": cfg.total_steps, "return_mean": 1.0, "return_std": 0.0, "wall_s": 4.0}]
+        return {"curve": curve, "final_return": 1.0, "wall_s": 4.0, "resumed_from": 0}
+
+    monkeypatch.setattr(agents.sac, "train_sac", fake_train)
+    args = argparse.Namespace(work_dir=str(tmp_path / "runs"), episode_steps=250, eval_every=5000, eval_episodes=5,
+                              gradient_steps=1, checkpoint_every=10_000, pixel_size=84, frame_stack=3,
+                              quiet_wait=0.0, quiet_load=1.0)
+    (tmp_path / "runs" / "reacher").mkdir(parents=True)
+    for obs in ("latent_task", "pixels", "state"):
+        (tmp_path / "runs" / "reacher" / f"{obs}-s0-2000000steps").mkdir()
+        row = sac_latent.run_one("reacher", obs, 0, 2_000_000, args)
+        assert row["obs"] == obs and row["wall_s"] == 4.0 and row["s_per_1k_steps"] == 4.0 / 2000
+        assert {"load1", "load1_end", "loaded"} <= set(row) and "gradient_steps=1" in row["settings"]
+    task, pix, state = (seen[f"{o}-s0-2000000steps"] for o in ("latent_task", "pixels", "state"))
+    assert (task.obs, task.latent) == ("latent", "task")
+    assert (pix.frame_stack, pix.pixel_size, state.frame_stack) == (3, 84, 1)
+    assert pix.buffer_size == 1_000_000 and pix.checkpoint_every == 10_000 and pix.gradient_steps == 1
+    assert "frame_stack=3" in json.loads((tmp_path / "sac_latent_runs" / "reacher-pixels-s0-2000000steps.json")
+                                         .read_text())["settings"]
