@@ -52,8 +52,9 @@ class PlanEvalConfig:
 
     checkpoint: str
     """World-model checkpoint (.safetensors)."""
-    planner: Literal["cem", "oracle", "ldp", "random"] = "cem"
-    """Planner: CEM-MPC on the model, the same CEM on the simulator (oracle), latent diffusion, or random actions."""
+    planner: Literal["cem", "waypoint", "oracle", "ldp", "random"] = "cem"
+    """Planner: CEM-MPC on the model, CEM toward waypoints among the dataset's latents, the same CEM on the
+    simulator (oracle), latent diffusion, or random actions."""
     protocol: Literal["strict", "dinowm"] = "strict"
     """Evaluation protocol: strict (no simulator feedback, hard goals, step budget) or dinowm (DINO-WM's, exactly)."""
     episodes: int = 50
@@ -101,6 +102,12 @@ class PlanEvalConfig:
     """Episodes drawn in episodes.png."""
     threads: int = 1
     """torch CPU threads."""
+    wp_lookahead: int = 4
+    """waypoint: path hops from the current node to CEM's subgoal."""
+    wp_stride: int = 1
+    """waypoint: model steps between graph nodes along a training episode."""
+    wp_max_nodes: int = 8000
+    """waypoint: graph nodes at most."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -116,29 +123,45 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
         from agents.common import RandomAgent
 
         return RandomAgent(env.action_space, wm.frameskip, execute=st.execute, seed=cfg.seed, run_seed=run_seed)
-    if cfg.planner in ("cem", "oracle"):
+    if cfg.planner in ("cem", "oracle", "waypoint"):
         from agents.cem import CEMAgent, CEMConfig
         from agents.oracle import OracleAgent
 
         ccfg = CEMConfig(horizon=st.horizon, samples=st.samples, topk=st.topk, iterations=st.iterations,
                          execute=st.execute, min_std=st.min_std, max_replans=st.max_replans, seed=cfg.seed,
-                         alpha_proprio=st.alpha_proprio if cfg.planner == "cem" else 0.0)
-        return CEMAgent(wm, ccfg, rollout=env.imagine) if cfg.planner == "cem" else OracleAgent(wm, ccfg, env)
+                         alpha_proprio=0.0 if cfg.planner == "oracle" else st.alpha_proprio)
+        if cfg.planner == "oracle":
+            return OracleAgent(wm, ccfg, env)
+        cem = CEMAgent(wm, ccfg, rollout=env.imagine)
+        return cem if cfg.planner == "cem" else _waypoint_agent(cfg, wm, cem)
     from agents.ldp import LDPAgent
 
     return LDPAgent.load(cfg.ldp, wm)
 
 
+def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
+    """CEM toward waypoints on the latent graph of the checkpoint's training episodes."""
+    from agents.waypoints import LatentGraph, WaypointAgent, WaypointConfig
+
+    train = wm.header.get("train", {})
+    if not train.get("dataset"):
+        raise ValueError("--planner waypoint needs the checkpoint's training dataset; this header names none")
+    wcfg = WaypointConfig(stride=cfg.wp_stride, max_nodes=cfg.wp_max_nodes, lookahead=cfg.wp_lookahead)
+    graph = LatentGraph.from_dataset(wm, train["dataset"], train.get("train_episodes") or None, wcfg,
+                                     cache=train.get("cache"))
+    return WaypointAgent(cem, graph)
+
+
 def _feedback(cfg: PlanEvalConfig, st: ProtocolSettings) -> bool:
     """Whether this run's planner checks its plans in the simulator (only CEM and the oracle optimise)."""
-    return st.sim_feedback and cfg.planner in ("cem", "oracle")
+    return st.sim_feedback and cfg.planner in ("cem", "waypoint", "oracle")
 
 
 def _next_actions(env: Any, agent: Any, cfg: PlanEvalConfig, check: SimulatorCheck | None) -> np.ndarray:
     """The env actions of one plan of ``agent`` from the env's current state."""
     if cfg.planner == "oracle":
         return agent.env_actions(stop=check)
-    if cfg.planner != "cem":
+    if cfg.planner not in ("cem", "waypoint"):
         return agent.env_actions(env.current_latent(), env.goal_latent())
     if cfg.plan_history:
         z_hist, a_hist = env.history()

@@ -12,6 +12,8 @@ protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
 
 * ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
   goal-conditioned, so it runs with and without the goal image) on each world model;
+* ``waypoint`` with ``--waypoint`` (CEM tasks): the same CEM aimed at waypoints among the
+  training data's latents (:mod:`agents.waypoints`), model and dataset only;
 * ``random``: uniform random actions under the same budget, with the model seed as its own
   noise stream (``agent_seed``), so two seeds are two runs;
 * ``oracle``: the same CEM with the simulator as the model (CEM tasks; robosuite has no
@@ -140,12 +142,16 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
         own = {"execute": st["execute"]}
     else:
         own = {k: st[k] for k in ("horizon", "samples", "topk", "iterations", "execute", "min_std", "alpha_proprio")}
+        if planner == "waypoint":
+            cfg = summary["config"]
+            own.update({k: cfg[k] for k in ("wp_lookahead", "wp_stride", "wp_max_nodes")})
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
     return own
 
 
 def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args: argparse.Namespace) -> dict:
-    """One benchmark row: ``planner`` (cem, ldp, ldp-nogoal, random, oracle) on ``task`` for model seed ``seed``."""
+    """One benchmark row: ``planner`` (cem, waypoint, ldp, ldp-nogoal, random, oracle) on ``task`` for model seed
+    ``seed``."""
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
     from agents.protocols import GOAL_H
 
@@ -153,7 +159,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     sid = settings_id(want)
     ckpt = checkpoint(args.wm_runs, task, method if method in MODELS else "tcwm", seed)
     ident = model_identity(ckpt)
-    key = f"{task}-{protocol}-{planner}-{method}-s{seed}-{sid}"
+    name = f"waypoint-la{args.wp_lookahead}" if planner == "waypoint" else planner  # lookahead is not in `want`
+    key = f"{task}-{protocol}-{name}-{method}-s{seed}-{sid}"
     if (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
         return row
     ldp_dir = None
@@ -168,7 +175,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
                          goal_h=want.get("goal_h", GOAL_H),
                          agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
-                         out=str(ckpt.parent / f"plan-{protocol}-{planner}-{sid}"),
+                         wp_lookahead=args.wp_lookahead,
+                         out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     s = run_plan_eval(cfg, progress=False)
     ldp = None if ldp_dir is None else _ldp_used(ldp_dir)
@@ -208,7 +216,8 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     """``(task, protocol, planner, method, seed)`` of every row this invocation asks for, in run order."""
     out = []
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
-        planners = ["cem"] if family == "cem" else ["ldp", "ldp-nogoal"][: 2 if args.ldp_nogoal else 1]
+        planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
+            ["ldp", "ldp-nogoal"][: 2 if args.ldp_nogoal else 1]
         for task in tasks:
             for protocol in args.protocol:
                 for seed in args.seeds:
@@ -243,6 +252,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
+    p.add_argument("--waypoint", action="store_true",
+                   help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")
+    p.add_argument("--wp-lookahead", type=int, default=4, help="waypoint: path hops to the subgoal")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")

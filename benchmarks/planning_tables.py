@@ -34,7 +34,7 @@ ANCHORS: dict[str, tuple[float, str, str, str]] = {
     "square": (0.46, "ldp-nogoal", "strict", "LDP paper, Square (robomimic PH demos, no goal image)"),
 }
 """task -> (published success, planner row it belongs to, protocol it matches, its setup); DESIGN.md §6."""
-PLANNERS = ["cem", "ldp", "ldp-nogoal", "oracle", "random"]
+PLANNERS = ["cem", "waypoint", "ldp", "ldp-nogoal", "oracle", "random"]
 METHODS = ["tcwm", "dinowm", "simulator", "none"]
 PROTOCOLS = ["dinowm", "strict"]
 

@@ -150,3 +150,15 @@ def test_perturbed_rows_are_their_own_cells_and_pass_the_perturbation_through(re
     r = planning.run_row("wall", "strict", "cem", "tcwm", 0, args)
     assert r["perturb"] == "noise" and r["budget"].endswith("-noise")
     assert planning_tables.anchor("wall", "dinowm", "cem", "noise") == ("", "")
+
+
+def test_waypoint_rows_are_their_own_cells_and_record_the_lookahead(results, wm_runs):
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-lookahead", "1",
+                                         "--protocol", "strict", "--methods", "tcwm"])
+    assert ("wall", "strict", "waypoint", "tcwm", 0) in planning.cells(args)
+    assert "waypoint" not in {c[2] for c in planning.cells(planning.parser().parse_args(TINY))}
+    r = planning.run_row("wall", "strict", "waypoint", "tcwm", 0, args)
+    assert r["planner"] == "waypoint" and "wp_lookahead=1" in r["settings"] and not r["sim_feedback"]
+    other = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-lookahead", "2"])
+    r2 = planning.run_row("wall", "strict", "waypoint", "tcwm", 0, other)  # another lookahead: not the kept row
+    assert "wp_lookahead=2" in r2["settings"]
