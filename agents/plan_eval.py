@@ -102,8 +102,8 @@ class PlanEvalConfig:
     """Episodes drawn in episodes.png."""
     threads: int = 1
     """torch CPU threads."""
-    wp_lookahead: int = 4
-    """waypoint: path hops from the current node to CEM's subgoal."""
+    wp_lookahead: int | None = None
+    """waypoint: path hops from the current node to CEM's subgoal; None: 0.8 x the CEM horizon."""
     wp_stride: int = 1
     """waypoint: model steps between graph nodes along a training episode."""
     wp_max_nodes: int = 8000
@@ -146,7 +146,10 @@ def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
     train = wm.header.get("train", {})
     if not train.get("dataset"):
         raise ValueError("--planner waypoint needs the checkpoint's training dataset; this header names none")
-    wcfg = WaypointConfig(stride=cfg.wp_stride, max_nodes=cfg.wp_max_nodes, lookahead=cfg.wp_lookahead)
+    # A hop is one model step of recorded motion (stride 1), so a subgoal a little short of the
+    # horizon is one CEM can reach and settle on.
+    lookahead = cfg.wp_lookahead or max(1, round(0.8 * cem.config.horizon))
+    wcfg = WaypointConfig(stride=cfg.wp_stride, max_nodes=cfg.wp_max_nodes, lookahead=lookahead)
     graph = LatentGraph.from_dataset(wm, train["dataset"], train.get("train_episodes") or None, wcfg,
                                      cache=train.get("cache"))
     return WaypointAgent(cem, graph)
@@ -245,6 +248,10 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
                      **{key: v for key, v in ep.items() if key not in ("frames", "goal_frame")}})
     env.close()
     summary = _summary(rows, cfg, st, wm, run_seed)
+    if cfg.planner == "waypoint":
+        g = agent.graph
+        summary["waypoint"] = {"lookahead": g.config.lookahead, "stride": g.config.stride, "nodes": len(g.episode),
+                               "edges": g.num_edges, "radius": g.radius}
     with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

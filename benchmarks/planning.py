@@ -143,8 +143,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
     else:
         own = {k: st[k] for k in ("horizon", "samples", "topk", "iterations", "execute", "min_std", "alpha_proprio")}
         if planner == "waypoint":
-            cfg = summary["config"]
-            own.update({k: cfg[k] for k in ("wp_lookahead", "wp_stride", "wp_max_nodes")})
+            wp = summary["waypoint"]
+            own.update(wp_lookahead=wp["lookahead"], wp_stride=wp["stride"], wp_nodes=wp["nodes"])
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
     return own
 
@@ -254,7 +254,7 @@ def parser() -> argparse.ArgumentParser:
                    help="skip the LDP run without the goal image")
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")
-    p.add_argument("--wp-lookahead", type=int, default=4, help="waypoint: path hops to the subgoal")
+    p.add_argument("--wp-lookahead", type=int, default=8, help="waypoint: path hops to the subgoal")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")

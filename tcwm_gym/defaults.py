@@ -54,9 +54,9 @@ RECIPES: dict[str, DefaultRecipe] = {
     "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "hopper": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
-    "lift": DefaultRecipe(episodes=60, frameskip=2),
-    "can": DefaultRecipe(episodes=16, frameskip=2),
-    "square": DefaultRecipe(episodes=16, frameskip=2),
+    "lift": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
+    "can": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
+    "square": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
 }
 
 

@@ -122,4 +122,9 @@ def test_plan_eval_runs_the_waypoint_planner(tmp_path, wall_checkpoint):
     s = run_plan_eval(cfg, progress=False)
     assert s["planner"] == "waypoint" and s["episodes"] == 2 and not s["sim_feedback"]
     saved = json.loads((tmp_path / "wp" / "summary.json").read_text())
-    assert saved["config"]["wp_lookahead"] == 1
+    assert saved["config"]["wp_lookahead"] == 1 and saved["waypoint"]["lookahead"] == 1
+    assert saved["waypoint"]["nodes"] > 0 and saved["waypoint"]["edges"] > 0
+    # Left unset, the lookahead follows the CEM horizon.
+    s = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "wp_lookahead": None, "horizon": 5, "episodes": 1,
+                                        "out": str(tmp_path / "wp5")}), progress=False)
+    assert s["waypoint"]["lookahead"] == 4
