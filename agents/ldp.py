@@ -233,6 +233,36 @@ class LDPAgent:
         return cls(wm, planner, idm, cfg, norm, dims, seed=seed)
 
 
+def loss_curve(hist: dict[str, list[float]], every: int = 0) -> list[dict[str, float]]:
+    """Per-step losses averaged over consecutive blocks of ``every`` steps (default: ~100 points)."""
+    n = len(hist["planner"])
+    every = every or max(1, n // 100)
+    return [{"step": min(i + every, n), "planner_loss": float(np.mean(hist["planner"][i:i + every])),
+             "idm_loss": float(np.mean(hist["idm"][i:i + every]))} for i in range(0, n, every)]
+
+
+def write_loss_curve(hist: dict[str, list[float]], out: Path) -> None:
+    """``loss.csv`` and ``loss.png``: the training losses of planner and IDM (block means), log scale."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = loss_curve(hist)
+    lines = ["step,planner_loss,idm_loss"] + [f"{r['step']},{r['planner_loss']},{r['idm_loss']}" for r in rows]
+    write_text_atomic(out / "loss.csv", "\n".join(lines) + "\n")
+    fig = Figure(figsize=(5, 3))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for key in ("planner_loss", "idm_loss"):
+        ax.plot([r["step"] for r in rows], [r[key] for r in rows], label=key.replace("_", " "))
+    ax.set_yscale("log")
+    ax.set_xlabel("optimiser step")
+    ax.set_ylabel("denoising MSE")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(out / "loss.png", suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=100)
+
+
 def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig(), out: str | Path | None = None,
               progress: bool = True) -> dict[str, Any]:
     """Train the latent planner and the IDM on a dataset's successful episodes, and save them.
@@ -308,5 +338,6 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
         agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed)
         agent.save(out)
         write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2))
+        write_loss_curve(hist, Path(out))
         metrics["out"] = str(out)
     return metrics

@@ -88,12 +88,22 @@ def test_only_successful_episodes_train_the_planner(setup, tmp_path):
 def test_train_ldp_writes_files_and_lowers_both_losses(setup):
     root, _, _, _, m = setup
     out = root / "ldp"
-    assert {p.name for p in out.iterdir()} == {"ldp.pt", "ldp.json", "metrics.json"}  # no .tmp left behind
+    assert {p.name for p in out.iterdir()} == {"ldp.pt", "ldp.json", "metrics.json", "loss.csv", "loss.png"}
+    curve = (out / "loss.csv").read_text().splitlines()
+    assert curve[0] == "step,planner_loss,idm_loss" and int(curve[-1].split(",")[0]) == TINY.steps
     assert m["planner_loss"] < m["planner_loss_first"] and m["idm_loss"] < m["idm_loss_first"]
     assert m["steps"] == TINY.steps and m["latent_dim"] == 16 and m["success_filter"] is False
     meta = json.loads((out / "ldp.json").read_text())
     assert meta["action_width"] == 4 and meta["config"]["horizon"] == TINY.horizon
     assert json.loads((out / "metrics.json").read_text())["idm_pairs"] == m["idm_pairs"]
+
+
+def test_loss_curve_averages_blocks_of_steps():
+    from agents.ldp import loss_curve
+
+    rows = loss_curve({"planner": [4.0, 2.0, 1.0, 1.0, 0.5], "idm": [2.0, 2.0, 1.0, 1.0, 3.0]}, every=2)
+    assert [r["step"] for r in rows] == [2, 4, 5]
+    assert [r["planner_loss"] for r in rows] == [3.0, 1.0, 0.5] and rows[2]["idm_loss"] == 3.0
 
 
 def test_loaded_agent_acts_in_the_action_box(setup):
