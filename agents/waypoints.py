@@ -20,10 +20,12 @@ only what a user has, the world model and its training data, never the simulator
    itself. The cost, horizon, sampling and MPC loop are CEM's own
    (:class:`~agents.cem.CEMAgent`), so everything CEM reports still holds.
 
-A short cut across a wall would need two nodes on its two sides closer than typical one-
-stride motion; ``radius_quantile`` below 1 keeps the matching radius under that. The
-graph costs one encoding pass over the nodes (cached tokens, no images) and ``O(M * knn)``
-memory.
+A short cut across a wall needs two nodes on its two sides among each other's ``knn``
+nearest and within the radius, i.e. a latent that cannot tell the two sides apart.
+``benchmarks.waypoint_graph`` checks the shipped Wall graph against the recorded positions:
+no edge joins the rooms away from the door, and there the ``knn`` limit binds before the
+radius does. The graph costs one encoding pass over the nodes (cached tokens, no images)
+and ``O(M * knn)`` memory.
 """
 
 from __future__ import annotations
