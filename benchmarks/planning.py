@@ -41,8 +41,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import keep_row, kept_row, kept_rows, stamp
-from tcwm_gym.provenance import load_average
+from benchmarks.common import QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
 
 SCHEMA = 2
 """Version of the kept rows: 1 was raw-unit CEM sampling with one random seed for all model seeds."""
@@ -168,7 +167,6 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
         ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp"), ident["wm_id"])
     # Random actions on an LDP task take the LDP agent's H_a per "plan", so both run the same budget.
     execute = want["ldp"]["execute"] if planner == "random" and "ldp" in want else want.get("execute")
-    load_start = load_average()
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if ldp_dir else planner, protocol=protocol,
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
@@ -178,7 +176,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          wp_lookahead=args.wp_lookahead,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
-    s = run_plan_eval(cfg, progress=False)
+    with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
+        s = run_plan_eval(cfg, progress=False)
     ldp = None if ldp_dir is None else _ldp_used(ldp_dir)
     used = used_settings(planner, s, ldp)
     low, high = s["success_ci95"]
@@ -191,7 +190,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
            "env_steps_mean": s["env_steps_mean"], "sim_feedback": s["sim_feedback"],
            "sim_checks_mean": s["sim_checks_mean"], "deviations": "; ".join(s["deviations"]),
            "horizon": used.get("horizon", ""), "execute": used["execute"], "max_steps": used["max_steps"],
-           **ident, "load1_start": load_start, "schema": SCHEMA, **stamp(seed, **used)}
+           **ident, "load1_start": timing["load1"], "schema": SCHEMA, **stamp(seed, **used),
+           **timing}  # the guard's load columns (start and end of the timed run) win over stamp's
     if ldp is not None:
         row.update(ldp_planner_loss=ldp["planner_loss"], ldp_idm_loss=ldp["idm_loss"])
     keep_row("planning", key, row)
@@ -261,6 +261,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--time-plans", action="store_true",
                    help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
     p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")
+    add_quiet_args(p)
     return p
 
 

@@ -23,9 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import group_rows, keep_row, kept_row, kept_rows, rank, stamp, write_results
+from benchmarks.common import QuietGuard, group_rows, keep_row, kept_row, kept_rows, rank, stamp, write_results
 from benchmarks.planning import EPISODE_SEED, checkpoint, model_identity, settings_id
-from tcwm_gym.provenance import load_average
 
 __all__ = ["TIMED", "timing_settings", "time_plans", "timing_rows", "run_timing"]
 
@@ -92,8 +91,8 @@ def timing_rows(task: str, seed: int, args: argparse.Namespace) -> list[dict[str
     kept = [kept_row("planning_timing", keys[m]) for m in TIMED]
     if all(k is not None and k.get("wm_id") == ident[m]["wm_id"] for k, m in zip(kept, TIMED)):
         return kept  # both halves of the pair still belong to these models
-    load_start = load_average()
-    times, dims = time_plans(ckpts, settings)
+    with QuietGuard.from_args(args).section(threads=1) as timing:
+        times, dims = time_plans(ckpts, settings)
     ref = float(np.median(times[TIMED[-1]]))
     rows = []
     for m in TIMED:
@@ -101,15 +100,16 @@ def timing_rows(task: str, seed: int, args: argparse.Namespace) -> list[dict[str
         row = {"task": task, "method": m, "wm_seed": seed, "settings_id": sid, **settings,
                "median_s": float(np.median(t)), "q25_s": float(np.quantile(t, 0.25)),
                "q75_s": float(np.quantile(t, 0.75)), "ratio_to_dinowm": float(np.median(t)) / ref,
-               "latent_dim": dims[m], **ident[m], "load1_start": load_start,
-               **stamp(seed, threads=1, alpha_proprio=0, **settings)}
+               "latent_dim": dims[m], **ident[m], "load1_start": timing["load1"],
+               **stamp(seed, threads=1, alpha_proprio=0, **settings), **timing}
         keep_row("planning_timing", keys[m], row)
         rows.append(row)
     return rows
 
 
 COLUMNS = ["task", "method", "wm_seed", "samples", "topk", "iterations", "horizon", "repeats", "median_s", "q25_s",
-           "q75_s", "ratio_to_dinowm", "latent_dim", "wm_steps", "load1_start", "load1", "machine", "commit"]
+           "q75_s", "ratio_to_dinowm", "latent_dim", "wm_steps", "load1_start", "load1", "load1_end", "loaded",
+           "quiet_wait_s", "machine", "commit"]
 
 
 def write_timing(rows: list[dict[str, Any]]) -> None:

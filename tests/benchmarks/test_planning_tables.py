@@ -13,7 +13,7 @@ from conftest import TINY_MODEL, build_wall_checkpoint
 
 TINY = ["--samples", "8", "--topk", "2", "--iterations", "1", "--horizon", "2", "--execute", "2", "--goal-h", "2",
         "--max-replans", "2",
-        "--max-steps", "8", "--episodes", "2"]
+        "--max-steps", "8", "--episodes", "2", "--quiet-wait", "0"]
 
 
 def _row(method: str, seed: int, successes: int, t: float, protocol: str = "dinowm", planner: str = "cem",
@@ -104,6 +104,7 @@ def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs,
         assert (r["ci95_low"], r["ci95_high"]) == pytest.approx(wilson_interval(r["successes"], 2))
         assert r["sim_feedback"] == (protocol == "dinowm" and planner != "random")
         assert r["agent_seed"] == 0 and r["load1_start"] >= 0 and "load1" in r and r["time_per_plan_s"] >= 0
+        assert r["load1_start"] == r["load1"] and {"load1_end", "loaded", "quiet_wait_s"} <= set(r)  # the guard's
         assert r["wm_steps"] == (3 if method == "dinowm" else 4)  # the checkpoint header's train.step
     cem = rows["strict", "cem", "tcwm"]
     assert (cem["horizon"], cem["execute"], cem["max_steps"]) == (2, 2, 8) and "samples=8" in cem["settings"]
@@ -130,9 +131,10 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
 def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
     args = planning.parser().parse_args(["--time-plans", "--cem-tasks", "wall", "--seeds", "0", "--wm-runs",
                                          str(wm_runs), "--samples", "8", "--topk", "2", "--iterations", "1",
-                                         "--horizon", "2", "--repeats", "3"])
+                                         "--horizon", "2", "--repeats", "3", "--quiet-wait", "0"])
     rows = {r["method"]: r for r in planning_timing.run_timing(args)}
     tc, dw = rows["tcwm"], rows["dinowm"]
+    assert tc["load1_start"] == tc["load1"] and "loaded" in tc and tc["quiet_wait_s"] == 0.0
     assert tc["samples"] == dw["samples"] == 8 and tc["repeats"] == 3 and dw["ratio_to_dinowm"] == 1.0
     assert tc["ratio_to_dinowm"] == pytest.approx(tc["median_s"] / dw["median_s"])
     assert tc["q25_s"] <= tc["median_s"] <= tc["q75_s"] and tc["latent_dim"] < dw["latent_dim"]
