@@ -118,6 +118,19 @@ def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
     return out
 
 
+def keep_loss_curve(ldp_dir: Path, key: str) -> None:
+    """Copy the LDP planner's training-loss curve next to the results (``ldp_curves/<key>_loss.*``)."""
+    import shutil
+
+    from benchmarks.common import RESULTS
+
+    dest = RESULTS / "ldp_curves"
+    dest.mkdir(parents=True, exist_ok=True)
+    for ext in ("csv", "png"):
+        if (ldp_dir / f"loss.{ext}").exists():
+            shutil.copyfile(ldp_dir / f"loss.{ext}", dest / f"{key}_loss.{ext}")
+
+
 def _ldp_used(ldp_dir: Path) -> dict[str, Any]:
     """The LDP settings and training steps actually used, from the planner's own files."""
     cfg = json.loads((ldp_dir / "ldp.json").read_text())["config"]
@@ -194,6 +207,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
            **timing}  # the guard's load columns (start and end of the timed run) win over stamp's
     if ldp is not None:
         row.update(ldp_planner_loss=ldp["planner_loss"], ldp_idm_loss=ldp["idm_loss"])
+        keep_loss_curve(ldp_dir, key)
     keep_row("planning", key, row)
     return row
 

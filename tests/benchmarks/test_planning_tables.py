@@ -124,6 +124,8 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert (r["horizon"], r["execute"]) == (3, 2) and r["planner"] == "ldp-nogoal"
     assert "diffusion_steps=4" in r["settings"] and "train_steps=5" in r["settings"]
     assert "goal_image=False" in r["settings"] and "samples" not in r["settings"]
+    curve = results / "ldp_curves" / f"wall-strict-ldp-nogoal-tcwm-s0-{r['settings_id']}_loss.csv"
+    assert curve.read_text().splitlines()[-1].startswith("5,")  # the planner's loss curve, kept with the rows
     rand = planning.run_row("wall", "strict", "random", "none", 0, args)
     assert rand["execute"] == 2 and rand["settings_id"] == r["settings_id"]  # same budget as LDP's
 
