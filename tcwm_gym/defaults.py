@@ -53,7 +53,7 @@ RECIPES: dict[str, DefaultRecipe] = {
     "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3),
     "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
-    "hopper": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
+    "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3),
     "lift": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
     "can": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
     "square": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
