@@ -42,7 +42,8 @@ class DefaultRecipe:
 
 
 # Sized for a 2-core CPU: each build trains 3 000 optimiser steps (~8-12 min at 1 thread on the
-# cpu profile) on enough episodes that the held-out error is not an over-fitting artefact.
+# cpu profile; Push-T 6 000, whose held-out error was still falling at 3 000) on enough episodes
+# that the held-out error is not an over-fitting artefact.
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
 # DMC and robosuite use frameskip 2 (scripted manipulation demos end at success, Lift ~35 steps).
 # The peak learning rate 2e-3 reaches Wall's held-out NMSE 0.10 several times sooner than 5e-4
@@ -50,7 +51,7 @@ class DefaultRecipe:
 RECIPES: dict[str, DefaultRecipe] = {
     "pointmaze": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
     "wall": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
-    "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3),
+    "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3, steps=6000),
     "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3),
