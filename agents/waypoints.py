@@ -79,10 +79,11 @@ class LatentGraph:
         episode: episode index of each node ``(M,)``; nodes of one episode are in time order.
         config: graph settings.
         proprio: raw proprio of each node ``(M, P)`` (the goal of CEM's proprio term at a waypoint).
+        frame: index of each node's frame in its episode ``(M,)`` (env steps), when known.
     """
 
     def __init__(self, latents: Tensor, episode: np.ndarray, config: WaypointConfig = WaypointConfig(),
-                 proprio: np.ndarray | None = None) -> None:
+                 proprio: np.ndarray | None = None, frame: np.ndarray | None = None) -> None:
         from scipy.sparse import coo_matrix
 
         if latents.ndim != 3 or latents.shape[0] != len(episode) or latents.shape[0] < 2:
@@ -93,6 +94,7 @@ class LatentGraph:
         self._flat = _flat(self.latents)
         self.episode = np.asarray(episode)
         self.proprio = None if proprio is None else np.asarray(proprio, np.float32)
+        self.frame = None if frame is None else np.asarray(frame, np.int64)
         same = self.episode[1:] == self.episode[:-1]
         src_t = np.flatnonzero(same)
         d_t = (self._flat[src_t + 1] - self._flat[src_t]).pow(2).mean(1).numpy()
@@ -143,7 +145,7 @@ class LatentGraph:
         with OfflineDataset(dataset) as ds, EmbeddingCache(cache or embedding_path(dataset, encoder), ds) as emb:
             ids = list(range(len(ds))) if episodes is None else [int(e) for e in episodes]
             per_ep = max(2, config.max_nodes // max(1, len(ids)))
-            zs, ep_of, props = [], [], []
+            zs, ep_of, props, frames = [], [], [], []
             for e in ids:
                 proprio = ds.episode(e, keys=("proprio",))["proprio"]
                 idx = np.arange(0, len(proprio), step)[:per_ep]
@@ -153,9 +155,11 @@ class LatentGraph:
                 zs.append(wm.encode_tokens(tok, proprio[idx]).cpu())
                 ep_of.append(np.full(len(idx), e))
                 props.append(proprio[idx])
+                frames.append(idx)
         if not zs:
             raise ValueError(f"{dataset}: no episode has two nodes at stride {step} env steps; lower --wp-stride")
-        return cls(torch.cat(zs), np.concatenate(ep_of), config, proprio=np.concatenate(props))
+        return cls(torch.cat(zs), np.concatenate(ep_of), config, proprio=np.concatenate(props),
+                   frame=np.concatenate(frames))
 
     def nearest(self, z: Tensor) -> int:
         """Index of the node closest to latent ``z`` ``(N, d)`` or ``(1, N, d)``."""

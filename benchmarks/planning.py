@@ -38,6 +38,7 @@ import argparse
 import hashlib
 import json
 import logging
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -120,11 +121,9 @@ def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
 
 def keep_loss_curve(ldp_dir: Path, key: str) -> None:
     """Copy the LDP planner's training-loss curve next to the results (``ldp_curves/<key>_loss.*``)."""
-    import shutil
+    from benchmarks import common  # read at call time: the results folder can be redirected
 
-    from benchmarks.common import RESULTS
-
-    dest = RESULTS / "ldp_curves"
+    dest = common.RESULTS / "ldp_curves"
     dest.mkdir(parents=True, exist_ok=True)
     for ext in ("csv", "png"):
         if (ldp_dir / f"loss.{ext}").exists():

@@ -74,12 +74,11 @@ def run_one(task: str, obs: str, seed: int, steps: int, args: argparse.Namespace
                     eval_episodes=args.eval_episodes, learning_starts=min(1000, steps // 5),
                     buffer_size=min(steps, MAX_BUFFER), gradient_steps=args.gradient_steps, batch_size=256,
                     learning_rate=3e-4)
-    cfg = SACConfig(task=task, **obs_kw, seed=seed, total_steps=steps, learning_starts=settings["learning_starts"],
-                    eval_every=args.eval_every, eval_episodes=args.eval_episodes, out=str(out), progress=False,
-                    max_episode_steps=args.episode_steps, buffer_size=settings["buffer_size"],
-                    batch_size=settings["batch_size"], learning_rate=settings["learning_rate"],
-                    gradient_steps=args.gradient_steps, checkpoint_every=args.checkpoint_every,
-                    pixel_size=args.pixel_size, frame_stack=frame_stack)
+    sac_kw = ("eval_every", "eval_episodes", "learning_starts", "buffer_size", "gradient_steps", "batch_size",
+              "learning_rate")
+    cfg = SACConfig(task=task, **obs_kw, seed=seed, total_steps=steps, out=str(out), progress=False,
+                    max_episode_steps=args.episode_steps, checkpoint_every=args.checkpoint_every,
+                    pixel_size=args.pixel_size, frame_stack=frame_stack, **{k: settings[k] for k in sac_kw})
     if obs == "pixels":
         settings.update(pixel_size=args.pixel_size, frame_stack=frame_stack)
     with QuietGuard.from_args(args).section(threads=1) as timing:

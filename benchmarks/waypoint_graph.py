@@ -30,13 +30,9 @@ def node_states(wm, graph) -> np.ndarray:
     """Dot positions ``(M, 2)`` of the graph's nodes, from the dataset (for checking only)."""
     from tcwm_gym.data.dataset import OfflineDataset
 
-    step = int(wm.frameskip) * graph.config.stride
-    out = []
     with OfflineDataset(wm.header["train"]["dataset"]) as ds:
-        for e in dict.fromkeys(graph.episode.tolist()):
-            n = int((graph.episode == e).sum())
-            out.append(ds.episode(e, keys=("states",))["states"][::step][:n, :2])
-    return np.concatenate(out)
+        states = {e: ds.episode(e, keys=("states",))["states"] for e in dict.fromkeys(graph.episode.tolist())}
+    return np.stack([states[e][f, :2] for e, f in zip(graph.episode.tolist(), graph.frame.tolist())])
 
 
 def edge_check(graph, xy: np.ndarray) -> dict[str, float]:
