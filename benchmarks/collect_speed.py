@@ -2,8 +2,8 @@
 
 Usage::
 
-    python -m benchmarks.collect_speed [--tasks wall cheetah ...] [--steps 100] [--image-size 128]
-        [--quiet-wait 180]
+    python -m benchmarks.collect_speed [--tasks wall cheetah ...] [--backends torch onnxruntime] [--steps 100]
+        [--image-size 128] [--quiet-wait 180]
 
 Writes ``benchmarks/results/collect_speed.{csv,md}``. Each measurement runs in its own
 process with a fixed thread count, so one measurement never disturbs another, after the
@@ -40,12 +40,12 @@ def _sim_speed(task_name: str, steps: int, image_size: int, seed: int) -> dict:
     return {"ms_per_frame": 1000 * dt / steps, "per_s": steps / dt}
 
 
-def _encoder_speed(name: str, image_size: int, batch: int, reps: int) -> dict:
+def _encoder_speed(name: str, image_size: int, batch: int, reps: int, backend: str = "torch") -> dict:
     import numpy as np
 
     from tcwm_gym.encoders import load_encoder
 
-    enc = load_encoder(name, input_size=image_size)
+    enc = load_encoder(name, input_size=image_size, backend=backend)
     frames = np.random.default_rng(0).integers(0, 256, (batch, image_size, image_size, 3), dtype=np.uint8)
     enc.encode(frames)  # warm-up
     t0 = time.perf_counter()
@@ -56,7 +56,7 @@ def _encoder_speed(name: str, image_size: int, batch: int, reps: int) -> dict:
             "tokens": f"{enc.info.num_tokens}x{enc.info.dim}"}
 
 
-def _child(kind: str, name: str, threads: int, args: argparse.Namespace) -> dict:
+def _child(kind: str, name: str, threads: int, args: argparse.Namespace, backend: str = "torch") -> dict:
     """Run one measurement in a fresh process pinned to ``threads`` threads."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads), MUJOCO_GL="egl")
     code = (
@@ -66,7 +66,7 @@ def _child(kind: str, name: str, threads: int, args: argparse.Namespace) -> dict
     ) % (
         threads,
         f"_sim_speed({name!r}, {args.steps}, {args.image_size}, {args.seed})" if kind == "sim"
-        else f"_encoder_speed({name!r}, {args.image_size}, {args.batch}, {args.reps})",
+        else f"_encoder_speed({name!r}, {args.image_size}, {args.batch}, {args.reps}, {backend!r})",
     )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     if out.returncode != 0:
@@ -80,6 +80,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=task_names(), help="tasks to time")
     p.add_argument("--encoders", nargs="+", default=["efficientnet-lite0", "random"], help="encoders to time")
+    p.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"], choices=["torch", "onnxruntime"],
+                   help="encoder backends to time (every encoder on each)")
     p.add_argument("--steps", type=int, default=100, help="steps per task measurement")
     p.add_argument("--image-size", type=int, default=128, help="frame size in pixels")
     p.add_argument("--batch", type=int, default=64, help="encoder batch size")
@@ -97,13 +99,15 @@ def main() -> None:
                          **stamp(args.seed, steps=args.steps, image_size=args.image_size), **timing})
             print(rows[-1], flush=True)
     for enc in args.encoders:
-        for threads in (1, 2):
-            with guard.section(threads) as timing:
-                r = _child("enc", enc, threads, args)
-            rows.append({"kind": "encoder", "name": enc, "threads": threads, **r,
-                         **stamp(args.seed, batch=args.batch, reps=args.reps, image_size=args.image_size), **timing})
-            print(rows[-1], flush=True)
-    cols = ["kind", "name", "threads", "ms_per_frame", "per_s", "tokens", "error", "loaded", "load1", "load1_end",
+        for backend in args.backends:
+            for threads in (1, 2):
+                with guard.section(threads) as timing:
+                    r = _child("enc", enc, threads, args, backend)
+                rows.append({"kind": "encoder", "name": enc, "backend": backend, "threads": threads, **r,
+                             **stamp(args.seed, batch=args.batch, reps=args.reps, image_size=args.image_size),
+                             **timing})
+                print(rows[-1], flush=True)
+    cols = ["kind", "name", "backend", "threads", "ms_per_frame", "per_s", "tokens", "error", "loaded", "load1", "load1_end",
             "quiet_wait_s", "machine", "seed", "commit", "settings"]
     write_results("collect_speed", rows, "Collection speed (frames/s per task, encoder images/s)",
                   notes="Steady state after one warm-up render/batch; each row measured in its own process.",

@@ -74,11 +74,14 @@ def run_one(task: str, obs: str, seed: int, steps: int, args: argparse.Namespace
                     eval_episodes=args.eval_episodes, learning_starts=min(1000, steps // 5),
                     buffer_size=min(steps, MAX_BUFFER), gradient_steps=args.gradient_steps, batch_size=256,
                     learning_rate=3e-4)
+    if obs_kw["obs"] in ("latent", "embedding"):  # the frozen encoder runs on every step of these
+        settings["encoder_backend"] = args.encoder_backend
     sac_kw = ("eval_every", "eval_episodes", "learning_starts", "buffer_size", "gradient_steps", "batch_size",
               "learning_rate")
     cfg = SACConfig(task=task, **obs_kw, seed=seed, total_steps=steps, out=str(out), progress=False,
                     max_episode_steps=args.episode_steps, checkpoint_every=args.checkpoint_every,
-                    pixel_size=args.pixel_size, frame_stack=frame_stack, **{k: settings[k] for k in sac_kw})
+                    pixel_size=args.pixel_size, frame_stack=frame_stack, encoder_backend=args.encoder_backend,
+                    **{k: settings[k] for k in sac_kw})
     if obs == "pixels":
         settings.update(pixel_size=args.pixel_size, frame_stack=frame_stack)
     with QuietGuard.from_args(args).section(threads=1) as timing:
@@ -138,6 +141,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="save model + replay buffer every this many env steps (resume point; 0: never)")
     p.add_argument("--pixel-size", type=int, default=84, help="frame side for the pixels observation")
     p.add_argument("--frame-stack", type=int, default=3, help="frames stacked for the pixels observation")
+    p.add_argument("--encoder-backend", default="onnxruntime", choices=["torch", "onnxruntime"],
+                   help="frozen-encoder backend of the latent / embedding observations (same tokens within 1e-4)")
     p.add_argument("--work-dir", default="runs/bench-sac", help="run folders (not committed)")
     add_quiet_args(p)
     args = p.parse_args(argv)

@@ -63,8 +63,33 @@ def time_variants(variants: dict[str, Any], steps: int, rounds: int, seed: int) 
     return {name: float(np.median(t)) for name, t in times.items()}
 
 
+class EncoderOnly:
+    """The frozen encoder alone on a fixed batch of real frames, timed like a vector env.
+
+    Its ``step`` is one batched ``encode`` call on ``num_envs`` frames: the part of a latent
+    step no wrapper code can remove, so ``raw + encoder`` is the floor of the latent env's time.
+    """
+
+    def __init__(self, encoder: Any, frames: np.ndarray, action_space: Any) -> None:
+        self.encoder, self.frames = encoder, np.ascontiguousarray(frames)
+        self.num_envs, self.single_action_space = len(frames), action_space
+
+    def reset(self, seed: int | None = None) -> None:
+        return None
+
+    def step(self, actions: np.ndarray) -> None:
+        self.encoder.encode(self.frames)
+
+    def close(self) -> None:
+        return None
+
+
 def overhead_row(task: str, num_envs: int, ms: dict[str, float], backends: list[str]) -> dict[str, Any]:
-    """One table row: raw ms, then per backend its ms, ratio to raw and overhead per env step."""
+    """One table row: raw ms, then per backend its ms, ratio to raw and overhead per env step.
+
+    Where ``ms`` also has ``"<backend>:encoder"`` (one batched encode of ``num_envs`` frames), the
+    row gives the encoder's ms per image and the floor ratio ``(raw + encoder) / raw``.
+    """
     row: dict[str, Any] = {"task": task, "num_envs": num_envs, "raw_ms_per_step": ms["raw"]}
     for backend in backends:
         short = BACKEND_COLUMNS[backend]
@@ -73,6 +98,9 @@ def overhead_row(task: str, num_envs: int, ms: dict[str, float], backends: list[
         short = BACKEND_COLUMNS[backend]
         row[f"{short}_ratio"] = ms[backend] / ms["raw"]
         row[f"{short}_overhead_ms_per_env_step"] = (ms[backend] - ms["raw"]) / num_envs
+        if (enc := ms.get(f"{backend}:encoder")) is not None:
+            row[f"{short}_encoder_ms_per_img"] = enc / num_envs
+            row[f"{short}_floor_ratio"] = (ms["raw"] + enc) / ms["raw"]
     return row
 
 
@@ -108,6 +136,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             for backend in args.backends:
                 variants[backend] = make_latent_vec_env(task, n, checkpoint=ckpt, vectorization_mode="sync",
                                                         encoder_backend=backend)
+            frames = variants["raw"].reset(seed=args.seed)[0]["pixels"]  # real frames of this task
+            for backend in args.backends:
+                variants[f"{backend}:encoder"] = EncoderOnly(variants[backend].wm.encoder, frames,
+                                                             variants["raw"].single_action_space)
             with guard.section(args.threads) as timing:
                 ms = time_variants(variants, args.steps, args.rounds, args.seed)
             for venv in variants.values():
@@ -120,7 +152,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         write_results("wrapper_overhead", rows, "Latent-wrapper overhead (ms per vector step), both encoder backends",
                       notes="raw = TCWMTask-* (simulate + render); torch / ort = the same behind "
                             "TCWMVectorObservationWrapper (+ frozen EfficientNet-Lite0 + projection, one batched "
-                            "call) with the torch or the onnxruntime encoder backend; medians of interleaved rounds.")
+                            "call) with the torch or the onnxruntime encoder backend; medians of interleaved rounds. "
+                            "*_encoder_ms_per_img: the encoder alone, one batched call on num_envs real frames of "
+                            "the task, timed in the same rounds; *_floor_ratio = (raw + encoder) / raw, the "
+                            "ratio no wrapper code can go below with that encoder.")
     return rows
 
 

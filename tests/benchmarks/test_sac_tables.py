@@ -58,7 +58,7 @@ def test_run_rows_record_cost_load_and_the_settings_each_observation_gets(tmp_pa
     monkeypatch.setattr(agents.sac, "train_sac", fake_train)
     args = argparse.Namespace(work_dir=str(tmp_path / "runs"), episode_steps=250, eval_every=5000, eval_episodes=5,
                               gradient_steps=1, checkpoint_every=10_000, pixel_size=84, frame_stack=3,
-                              quiet_wait=0.0, quiet_load=1.0)
+                              quiet_wait=0.0, quiet_load=1.0, encoder_backend="onnxruntime")
     (tmp_path / "runs" / "reacher").mkdir(parents=True)
     for obs in ("latent_task", "pixels", "state"):
         (tmp_path / "runs" / "reacher" / f"{obs}-s0-2000000steps").mkdir()
@@ -69,5 +69,11 @@ def test_run_rows_record_cost_load_and_the_settings_each_observation_gets(tmp_pa
     assert (task.obs, task.latent) == ("latent", "task")
     assert (pix.frame_stack, pix.pixel_size, state.frame_stack) == (3, 84, 1)
     assert pix.buffer_size == 1_000_000 and pix.checkpoint_every == 10_000 and pix.gradient_steps == 1
+    # the encoder backend reaches the latent runs and is recorded only where an encoder runs
+    assert task.encoder_backend == "onnxruntime"
+    rows = {o: json.loads((tmp_path / "sac_latent_runs" / f"reacher-{o}-s0-2000000steps.json").read_text())
+            for o in ("latent_task", "state")}
+    assert "encoder_backend=onnxruntime" in rows["latent_task"]["settings"]
+    assert "encoder_backend" not in rows["state"]["settings"]
     assert "frame_stack=3" in json.loads((tmp_path / "sac_latent_runs" / "reacher-pixels-s0-2000000steps.json")
                                          .read_text())["settings"]
