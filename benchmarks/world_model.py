@@ -72,7 +72,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                       lr=recipe.lr, batch_size=recipe.batch_size, threads=1, vis_steps=args.vis_steps,
                       resume=(out / "train_state.pt").exists())
     with QuietGuard.from_args(args).section(threads=1) as timing:
-        summary = train(cfg, {"frameskip": recipe.frameskip, **VARIANTS[variant]}, progress=False)
+        summary = train(cfg, {**recipe.model_overrides(), **VARIANTS[variant]}, progress=False)
     # The trainer's own clock, summed over resumed segments and without the visual decoder, so an
     # interrupted and resumed run reports its whole training time.
     train_s = summary["minutes"] * 60

@@ -1,0 +1,29 @@
+"""Default recipes: one per task, and each one's model fields are a valid cpu-profile config."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from tcwm_gym.defaults import RECIPES, DefaultRecipe
+from tcwm_gym.tasks import task_names
+from tcwm_gym.world_model.config import get_profile
+
+
+def test_every_task_has_a_recipe():
+    assert sorted(RECIPES) == sorted(task_names())
+
+
+@pytest.mark.parametrize("task", sorted(RECIPES))
+def test_recipe_model_fields_build_the_model_config_training_uses(task):
+    recipe = RECIPES[task]
+    cfg = get_profile("cpu", **recipe.model_overrides())
+    assert (cfg.frameskip, cfg.proprio_emb_dim) == (recipe.frameskip, recipe.proprio_emb_dim)
+
+
+def test_overrides_follow_replaced_fields():
+    recipe = dataclasses.replace(DefaultRecipe(episodes=10), proprio_emb_dim=32, frameskip=3)
+    assert recipe.model_overrides() == {"frameskip": 3, "proprio_emb_dim": 32}
+    with pytest.raises(ValueError):
+        get_profile("cpu", **dataclasses.replace(recipe, proprio_emb_dim=0).model_overrides())
