@@ -37,8 +37,14 @@ class DefaultRecipe:
     """Steps of the visualisation-only pixel decoder."""
     frameskip: int = 5
     """Env steps per model step."""
+    proprio_emb_dim: int = 16
+    """Width of the proprio embedding joined to every patch token (robosuite's 43-D proprio needs more than 16)."""
     workers: int = 1
     """Collection workers."""
+
+    def model_overrides(self) -> dict[str, int]:
+        """The model-config fields this recipe sets (the rest are the cpu profile's)."""
+        return {"frameskip": self.frameskip, "proprio_emb_dim": self.proprio_emb_dim}
 
 
 # Sized for a 2-core CPU: each build trains 3 000 optimiser steps (~8-12 min at 1 thread on the
@@ -56,7 +62,9 @@ RECIPES: dict[str, DefaultRecipe] = {
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3),
     "lift": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
-    "can": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
+    # A 16-d proprio embedding caps a linear read of Can's 43-D proprio from the latent at R² 0.88;
+    # 48 lifts it to 0.93 and the R² from the predicted latent from 0.73 to 0.80 (h=1).
+    "can": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3, proprio_emb_dim=48),
     "square": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
 }
 
@@ -101,7 +109,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
         cfg = TrainConfig(dataset=str(data), out=str(run), seed=seed, steps=recipe.steps, lr=recipe.lr,
                           batch_size=recipe.batch_size, threads=1, vis_steps=recipe.vis_steps,
                           resume=(run / "train_state.pt").exists())
-        train(cfg, {"frameskip": recipe.frameskip}, progress=progress)
+        train(cfg, recipe.model_overrides(), progress=progress)
     elif "visual_decoder" not in (head := read_header(run / "best.safetensors")) and recipe.vis_steps > 0:
         # A finished run whose pictures were never fitted (trained with --vis-steps 0).
         from tcwm_gym.evaluation.visual import train_visual_decoder
