@@ -21,7 +21,9 @@ share their noise, and never replay the env's goal-sampling stream.
 Writes ``episodes.csv`` (one row per episode), ``summary.json`` (success rate with its 95 %
 Wilson interval, mean final latent distance, time per plan, the resolved protocol settings
 and, for ``dinowm``, any deviation from DINO-WM's) and ``episodes.png`` (start, a few
-executed frames and the goal of the first episodes) to the output folder.
+executed frames and the goal of the first episodes) to the output folder. A killed run resumes:
+finished episodes are kept as they end (:mod:`agents.episode_log`) and the same command goes on
+from the first unfinished one, giving the rows an uninterrupted run gives.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from agents.common import stream_seed, wilson_interval
+from agents.episode_log import EpisodeLog
 from agents.protocols import DatasetSegments, ProtocolSettings, SimulatorCheck, held_out_episodes, resolve_protocol
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
@@ -236,16 +239,24 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     goal_options = _goal_options(cfg, st, wm)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb)
     agent = _make_agent(cfg, st, wm, env, run_seed)
-    rows, strips = [], []
+    done = EpisodeLog(out, _fingerprint(cfg))
+    rows = done.load()[: cfg.episodes]
+    if rows:
+        log.info("resuming %s at episode %d of %d", out, len(rows), cfg.episodes)
+    done.start(rows)
+    strips = [ep for k in range(min(len(rows), cfg.strip_episodes)) if (ep := done.strip(k)) is not None]
     desc = f"plan {st.protocol} {cfg.planner} {wm.task}"
-    for k in tqdm(range(cfg.episodes), desc=desc, disable=not progress):
+    for k in tqdm(range(len(rows), cfg.episodes), desc=desc, disable=not progress, initial=len(rows),
+                  total=cfg.episodes):
         seed = cfg.seed + k
         ep = _episode(env, agent, cfg, st, seed, goal_options(seed), run_seed, keep_frames=k < cfg.strip_episodes)
         if k < cfg.strip_episodes:
             strips.append(ep)
+            done.save_strip(k, ep)
         rows.append({"protocol": st.protocol, "planner": cfg.planner, "sim_feedback": _feedback(cfg, st),
                      "perturb": cfg.perturb,
                      **{key: v for key, v in ep.items() if key not in ("frames", "goal_frame")}})
+        done.append(rows[-1])
     env.close()
     summary = _summary(rows, cfg, st, wm, run_seed)
     if cfg.planner == "waypoint":
@@ -258,8 +269,16 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
         w.writerows(rows)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     _strip_figure(strips, out / "episodes.png")
+    done.clear()
     summary["out"] = str(out)
     return summary
+
+
+def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
+    """The settings that make two runs one run: all but the episode count, the output and CPU threads."""
+    ckpt = Path(cfg.checkpoint)
+    fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "threads", "strip_episodes")}
+    return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None}
 
 
 def _summary(rows: list[dict[str, Any]], cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any,

@@ -157,3 +157,56 @@ def test_perturb_is_recorded_and_changes_what_the_planner_sees(tmp_path, wall_ch
     with pytest.raises(SystemExit):  # argparse names the choices
         main(base + ["--perturb", "blur"])
     assert "invalid choice: 'blur'" in capsys.readouterr().err
+
+
+def test_a_killed_run_resumes_at_its_first_unfinished_episode(tmp_path, wall_checkpoint, monkeypatch):
+    import agents.plan_eval as plan_eval
+
+    ckpt, _ = wall_checkpoint
+    base = dict(checkpoint=str(ckpt), episodes=3, seed=99, max_steps=8, horizon=2, samples=8, topk=2, iterations=1,
+                execute=1, max_replans=3, strip_episodes=2)
+    whole = run_plan_eval(PlanEvalConfig(**base, out=str(tmp_path / "whole")), progress=False)
+    real, calls = plan_eval._episode, []
+
+    def dies_on_the_third(*args, **kwargs):
+        calls.append(args[4])
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # as if killed during episode 2
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plan_eval, "_episode", dies_on_the_third)
+    out = tmp_path / "killed"
+    with pytest.raises(KeyboardInterrupt):
+        run_plan_eval(PlanEvalConfig(**base, out=str(out)), progress=False)
+    assert (out / "episodes.partial.jsonl").is_file() and not (out / "episodes.csv").exists()
+    with (out / "episodes.partial.jsonl").open("a") as fh:
+        fh.write('{"seed": 101, "succ')  # a line cut short by the kill is dropped
+    calls.clear()
+    resumed = run_plan_eval(PlanEvalConfig(**base, out=str(out)), progress=False)
+    assert calls == [101]  # only the unfinished episode ran again
+    def rows(folder):  # every column but the plan time, which no two runs share
+        return [{k: v for k, v in r.items() if k != "time_per_plan_s"}
+                for r in csv.DictReader((folder / "episodes.csv").open())]
+
+    assert rows(out) == rows(tmp_path / "whole") and len(rows(out)) == 3
+    assert resumed["successes"] == whole["successes"]
+    assert np.isclose(resumed["final_latent_distance"], whole["final_latent_distance"])
+    assert (out / "episodes.png").stat().st_size > 1000  # both drawn episodes, one of them read back
+    assert not (out / "episodes.partial.jsonl").exists() and not list(out.glob("strip_*.npz"))
+
+
+def test_a_run_with_other_settings_does_not_reuse_finished_episodes(tmp_path, wall_checkpoint):
+    from agents.episode_log import EpisodeLog
+    from agents.plan_eval import _fingerprint
+
+    ckpt, _ = wall_checkpoint
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="random", episodes=2, max_steps=4, execute=1, max_replans=2,
+                         out=str(tmp_path / "r"), strip_episodes=0)
+    other = PlanEvalConfig(**{**cfg.__dict__, "max_steps": 6})
+    log = EpisodeLog(tmp_path / "r", _fingerprint(other))
+    log.start([{"seed": 99, "success": True}])
+    assert EpisodeLog(tmp_path / "r", _fingerprint(cfg)).load() == []  # other settings: start afresh
+    assert log.load() == [{"seed": 99, "success": True}]
+    s = run_plan_eval(cfg, progress=False)
+    assert s["episodes"] == 2 and [int(r["seed"]) for r in csv.DictReader((tmp_path / "r" / "episodes.csv").open())] \
+        == [99, 100]
