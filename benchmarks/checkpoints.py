@@ -9,8 +9,9 @@ Every shipped checkpoint (``tcwm_gym/assets/checkpoints/<task>.safetensors``, bu
 load, commit, date, dataset size) and its held-out metrics (``tcwm eval`` on the validation
 episodes). This script collects them into ``results/checkpoints.{csv,md}`` with one column per
 target of the world-model issue, so the README's checkpoint table has a row to point at. The
-validation curve of each build that produced a shipped checkpoint (``runs/defaults/<task>/run/log.csv``)
-is kept as ``results/checkpoint_curves/<task>_val.csv``.
+validation curve (``nmse_h1``, and ``r2_h1`` where the build recorded it) of each build that
+produced a shipped checkpoint (``runs/defaults/<task>/run/log.csv``) is kept as
+``results/checkpoint_curves/<task>_val.csv``.
 """
 
 from __future__ import annotations
@@ -65,17 +66,22 @@ def row_of(path: Path) -> dict[str, Any]:
             "size_mb": round(path.stat().st_size / 2**20, 2), "commit": tr.get("commit"), "date": tr.get("date")}
 
 
+CURVE_COLUMNS = ["step", "minutes", "nmse_h1", "r2_h1", "total"]
+"""Validation columns kept per build (``r2_h1`` only in logs of builds that recorded it)."""
+
+
 def keep_curve(task: str, log_csv: Path) -> Path | None:
-    """Copy the validation rows of a build's ``log.csv`` (step, minutes, nmse_h1, total) to the results."""
+    """Copy the validation rows of a build's ``log.csv`` (step, minutes, nmse_h1, r2_h1, total) to the results."""
     if not log_csv.exists():
         return None
     with log_csv.open(newline="") as fh:
-        rows = [{k: r.get(k, "") for k in ("step", "minutes", "nmse_h1", "total")}
-                for r in csv.DictReader(fh) if r.get("split") == "val"]
+        reader = csv.DictReader(fh)
+        cols = [c for c in CURVE_COLUMNS if c in (reader.fieldnames or [])]
+        rows = [{k: r.get(k, "") for k in cols} for r in reader if r.get("split") == "val"]
     out = RESULTS / "checkpoint_curves" / f"{task}_val.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as tmp, tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["step", "minutes", "nmse_h1", "total"])
+        w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
     return out

@@ -270,18 +270,39 @@ class Trainer:
                 yield batch
 
     @torch.no_grad()
+    def _probe_sample(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pooled encoded latents and proprio of the last frame of fixed training windows."""
+        rng = np.random.default_rng([self.cfg.seed, 20_000])  # the same training windows every time
+        xs, ys = [], []
+        for i, batch in enumerate(self.train_windows.batches(self.cfg.batch_size, rng, drop_last=False)):
+            if i >= self.cfg.val_batches:
+                break
+            batch = self._to(batch)
+            z = self.model.encode(batch["tokens"][:, -1:], batch["proprio"][:, -1:])[:, 0]
+            xs.append(z.mean(-2).double().cpu().numpy())
+            ys.append(batch["proprio"][:, -1].double().cpu().numpy())
+        return np.concatenate(xs), np.concatenate(ys)
+
+    @torch.no_grad()
     def validate(self) -> dict[str, float]:
-        """Mean loss terms on fixed validation batches, plus ``nmse_h1``.
+        """Mean loss terms on fixed validation batches, plus ``nmse_h1`` and ``r2_h1``.
 
         ``nmse_h1`` is the held-out one-step latent error with a full history (the last frame of
         each window predicted from the ``num_hist`` before it) over the per-(patch, channel)
         variance of the encoded latents: the quantity ``tcwm eval`` reports as ``latent_nmse_h1``.
+        ``r2_h1`` is the proprio R² read from those predicted latents by a ridge probe fitted on
+        encoded *training* latents: ``tcwm eval``'s ``state_r2_proprio_h1`` on fewer frames, so its
+        curve over steps shows where that number flattens.
         """
+        from tcwm_gym.evaluation.probes import RidgeProbe, r2_score
+
         self.model.eval()
+        probe = RidgeProbe.fit(*self._probe_sample())
         rng = np.random.default_rng([self.cfg.seed, 10_000])  # the same val batches every time
         sums: dict[str, float] = {}
         n, frames, sse, count = 0, 0, 0.0, 0
         z_sum = z_sq = None
+        pred_pooled, proprio_next = [], []
         for i, batch in enumerate(self.val_windows.batches(self.cfg.batch_size, rng, drop_last=False)):
             if i >= self.cfg.val_batches:
                 break
@@ -295,6 +316,8 @@ class Trainer:
             pred = self.model.predict(z[:, :-1], batch["actions"][:, : t - 1])
             sse += float(((pred - z[:, -1]).double() ** 2).sum())
             count += pred.numel()
+            pred_pooled.append(pred.mean(-2).double().cpu().numpy())
+            proprio_next.append(batch["proprio"][:, -1].double().cpu().numpy())
             flat = z.flatten(0, 1).double()
             z_sum = flat.sum(0) if z_sum is None else z_sum + flat.sum(0)
             z_sq = (flat ** 2).sum(0) if z_sq is None else z_sq + (flat ** 2).sum(0)
@@ -304,6 +327,8 @@ class Trainer:
         if z_sum is not None and frames > 1:
             var = float((z_sq / frames - (z_sum / frames) ** 2).clamp_min(0).mean())
             out["nmse_h1"] = sse / count / var if var > 0 else float("nan")
+        if pred_pooled:
+            out["r2_h1"] = r2_score(np.concatenate(proprio_next), probe.predict(np.concatenate(pred_pooled)))
         return out
 
     def fit(self, progress: bool = True) -> dict[str, Any]:
@@ -314,6 +339,10 @@ class Trainer:
             (self.out / "config.json").write_text(json.dumps(
                 {"train": dataclasses.asdict(cfg), "model": dataclasses.asdict(self.mcfg)}, indent=2))
         new_log = not log_path.exists() or self.step == 0
+        # A resumed run appends under the header its log already has (an older log may lack a column).
+        first = [] if new_log else log_path.read_text().splitlines()[:1]
+        fields = first[0].split(",") if first and first[0] else None
+        write_header = new_log or fields is None
         fh = log_path.open("w" if new_log else "a", newline="")
         writer: csv.DictWriter | None = None
         scalars = ScalarLog(cfg.tensorboard if self.main else None, start_step=self.step)
@@ -338,14 +367,14 @@ class Trainer:
                         row = {"split": "train", "passes": round(self.passes, 3), "step": self.step,
                                "minutes": round(self.minutes, 3), "lr": self.lr_at(self.step - 1), **terms}
                         bar.set_postfix({k: f"{v:.3g}" for k, v in terms.items()})
-                        writer = writer or _csv_writer(fh, row, header=new_log)
+                        writer = writer or _csv_writer(fh, row, header=write_header, fields=fields)
                         writer.writerow(row)
                         scalars.add(row)
                     if self.step % cfg.val_every == 0 or self.step == self.total_steps:
                         val = self.validate()
                         row = {"split": "val", "passes": round(self.passes, 3), "step": self.step,
                                "minutes": round(self.minutes, 3), **val}
-                        writer = writer or _csv_writer(fh, row, header=new_log)
+                        writer = writer or _csv_writer(fh, row, header=write_header, fields=fields)
                         writer.writerow(row)
                         scalars.add(row)
                         fh.flush()
@@ -381,11 +410,13 @@ class Trainer:
         return {k: float(v) for k, v in terms.items()}
 
 
-_LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "total", "z_dyn", "s_dyn", "align", "rec", "bc"]
+_LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "r2_h1", "total", "z_dyn", "s_dyn", "align", "rec",
+               "bc"]
 
 
-def _csv_writer(fh: Any, row: dict[str, Any], header: bool) -> csv.DictWriter:
-    fields = _LOG_FIELDS + [k for k in row if k not in _LOG_FIELDS]
+def _csv_writer(fh: Any, row: dict[str, Any], header: bool, fields: list[str] | None = None) -> csv.DictWriter:
+    """A log writer; appending to an existing log keeps that log's columns (``fields``)."""
+    fields = fields or _LOG_FIELDS + [k for k in row if k not in _LOG_FIELDS]
     w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
     if header:
         w.writeheader()

@@ -50,4 +50,9 @@ def test_keep_curve_copies_only_validation_rows(tmp_path, monkeypatch):
     out = checkpoints.keep_curve("wall", log)
     rows = list(csv.DictReader(out.open()))
     assert [r["step"] for r in rows] == ["20", "40"] and rows[-1]["nmse_h1"] == "0.3"
+    assert "r2_h1" not in rows[0]  # an older log without the column: no empty column made up
+    log.write_text("split,passes,step,minutes,lr,nmse_h1,r2_h1,total\n"
+                   "train,0.1,10,0.1,0.001,,,1.0\nval,0.2,20,0.2,,0.5,0.7,0.9\n")
+    rows = list(csv.DictReader(checkpoints.keep_curve("wall", log).open()))
+    assert rows == [{"step": "20", "minutes": "0.2", "nmse_h1": "0.5", "r2_h1": "0.7", "total": "0.9"}]
     assert checkpoints.keep_curve("wall", tmp_path / "missing.csv") is None

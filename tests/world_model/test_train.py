@@ -35,6 +35,9 @@ def test_train_writes_checkpoints_logs_and_learns(dot_dataset, tmp_path):
     assert len(train_rows) == 32 and [int(r["step"]) for r in val_rows] == [8, 16, 24, 32]
     assert float(train_rows[-1]["total"]) < float(train_rows[0]["total"])
     assert all(np.isfinite(float(r["nmse_h1"])) for r in val_rows)
+    # proprio R² from the predicted latent (probe fitted on encoded training latents) per validation
+    r2 = [float(r["r2_h1"]) for r in val_rows]
+    assert all(np.isfinite(v) and v <= 1.0 for v in r2) and all(r["r2_h1"] == "" for r in train_rows)
     state, head = read_checkpoint(run / "best.safetensors")
     assert head["task"] == "wall" and head["model"]["d_z"] == 16 and head["encoder"]["name"] == "random"
     # The held-out episodes recorded in the checkpoint are disjoint from the training ones.
@@ -123,3 +126,20 @@ def test_errors_are_one_line(dot_dataset, tmp_path):
         train(_cfg(ds, cache, tmp_path / "none", resume=True), SMALL, progress=False)
     with pytest.raises(ValueError, match="no training window fits"):
         train(_cfg(ds, cache, tmp_path / "long"), {**SMALL, "num_hist": 6, "frameskip": 5}, progress=False)
+
+
+def test_a_resumed_run_appends_under_its_logs_own_header(dot_dataset, tmp_path):
+    ds, cache = dot_dataset
+    train(_cfg(ds, cache, tmp_path / "run", max_minutes=0.0), SMALL, progress=False)
+    log = tmp_path / "run" / "log.csv"
+    rows = list(csv.DictReader(log.open()))
+    old = [c for c in rows[0] if c != "r2_h1"]  # a log written before r2_h1 was a column
+    with log.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=old, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    train(_cfg(ds, cache, tmp_path / "run", resume=True), progress=False)
+    lines = list(csv.reader(log.open()))
+    assert lines[0] == old and all(len(line) == len(old) for line in lines)
+    steps = [int(r["step"]) for r in csv.DictReader(log.open()) if r["split"] == "val"]
+    assert steps == [5, 10, 15]
