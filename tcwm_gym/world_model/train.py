@@ -340,8 +340,8 @@ class Trainer:
                 {"train": dataclasses.asdict(cfg), "model": dataclasses.asdict(self.mcfg)}, indent=2))
         new_log = not log_path.exists() or self.step == 0
         # A resumed run appends under the header its log already has (an older log may lack a column).
-        first = [] if new_log else log_path.read_text().splitlines()[:1]
-        fields = first[0].split(",") if first and first[0] else None
+        first = "" if new_log else _first_line(log_path)
+        fields = first.split(",") if first else None
         write_header = new_log or fields is None
         fh = log_path.open("w" if new_log else "a", newline="")
         writer: csv.DictWriter | None = None
@@ -412,6 +412,12 @@ class Trainer:
 
 _LOG_FIELDS = ["split", "passes", "step", "minutes", "lr", "nmse_h1", "r2_h1", "total", "z_dyn", "s_dyn", "align", "rec",
                "bc"]
+
+
+def _first_line(path: Path) -> str:
+    """A file's first line without its newline (the header of a log), read without the rest."""
+    with path.open(newline="") as fh:
+        return fh.readline().rstrip("\r\n")
 
 
 def _csv_writer(fh: Any, row: dict[str, Any], header: bool, fields: list[str] | None = None) -> csv.DictWriter:
