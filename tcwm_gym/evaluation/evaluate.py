@@ -36,9 +36,11 @@ from tcwm_gym.evaluation.checks import geometry, partial_alignment, sensitivity
 from tcwm_gym.evaluation.heldout import check_cache, select_windows, split_of, train_frames, windows_by_episode
 from tcwm_gym.evaluation.metrics import latent_utilisation
 from tcwm_gym.evaluation.probes import ALPHA, FOLDS, RidgeProbe, cv_probe, heldout_probe
+from tcwm_gym.evaluation.proprio_dims import proprio_dim_table
 from tcwm_gym.evaluation.report import FigureInputs, plain, write_outputs
 from tcwm_gym.evaluation.robustness import robustness_check
 from tcwm_gym.evaluation.rollout import ValidationPass, nanmean, rollout_table
+from tcwm_gym.tasks.registry import task_spec
 from tcwm_gym.world_model.api import TCWMWorldModel, load_world_model
 
 __all__ = ["evaluate", "feature_sets"]
@@ -135,6 +137,10 @@ def evaluate(checkpoint: str | Path, dataset: str | Path, cache: str | Path | No
                            "image_ssim": nanmean(val.results().get("ssim_ceiling")),
                            "image_psnr": nanmean(val.results().get("psnr_ceiling"))},
     }
+    if "proprio" in y_v:
+        metrics["proprio_dims"] = proprio_dim_table(
+            _proprio_names(wm.task, y_v["proprio"]), y_v["proprio"], probes["train_to_val"]["z"]["proprio"]["r2_per_dim"],
+            {h: metrics["rollout"]["state_r2_per_dim"]["proprio"][h - 1] for h in (1, 5) if h <= horizons})
     if rob is not None:
         metrics["robustness"] = {k: v for k, v in rob.items() if k != "examples"}
     metrics["summary"] = _summary(metrics)
@@ -176,6 +182,13 @@ def feature_sets(wm: TCWMWorldModel, z: np.ndarray, tokens: np.ndarray) -> dict[
     return out
 
 
+def _proprio_names(task: str, proprio: np.ndarray) -> tuple[str, ...]:
+    """The task's proprio labels, or ``p0 ..`` when the dataset's proprio has another width."""
+    dims = int(np.asarray(proprio).reshape(len(proprio), -1).shape[1])
+    labels = task_spec(task).proprio_labels()
+    return labels if len(labels) == dims else tuple(f"p{i}" for i in range(dims))
+
+
 def _at(values: list[float], h: int) -> float:
     """Value at horizon ``h`` (1-based), NaN when the evaluation stopped short of it."""
     return values[h - 1] if len(values) >= h else float("nan")
@@ -196,6 +209,11 @@ def _summary(m: dict[str, Any]) -> dict[str, Any]:
            "collapsed_fraction": m["latent"]["collapsed_fraction"],
            "embedding_nmse": m["reconstruction"]["embedding_nmse"], "ssim_h1": r["ssim"][0], "ssim_hK": r["ssim"][-1],
            "ssim_ceiling": m["reconstruction"]["image_ssim"]}
+    if "proprio_dims" in m:
+        t = m["proprio_dims"]
+        out.update({"state_r2_proprio_median_h1": t.get("median_h1", float("nan")),
+                    "state_r2_proprio_median_h5": t.get("median_h5", float("nan")),
+                    "proprio_worst_dims_h1": t["worst_h1"]})
     if "robustness" in m:
         out["robustness_relative_change"] = m["robustness"]["relative_change"]
     return out

@@ -1,4 +1,4 @@
-"""PNG figures of ``tcwm eval``: rollout strip, rollout error, training curves, latent spread.
+"""PNG figures of ``tcwm eval``: rollout strip, rollout error, training curves, latent spread, proprio dims.
 
 (The figures of the assumption checks and of the robustness check are in
 :mod:`tcwm_gym.evaluation.check_figures`.)
@@ -18,7 +18,8 @@ from typing import Any, Sequence
 import numpy as np
 from tcwm_gym.atomic import atomic_path
 
-__all__ = ["new_figure", "save_figure", "rollout_strip", "rollout_error", "training_curves", "latent_std"]
+__all__ = ["new_figure", "save_figure", "rollout_strip", "rollout_error", "training_curves", "latent_std",
+           "proprio_dims"]
 
 
 def new_figure(w: float, h: float) -> Any:
@@ -166,4 +167,36 @@ def latent_std(path: Path, std: np.ndarray, task_dims: np.ndarray | None = None,
     ax.set_ylabel("std over validation frames")
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.15, top=0.95)
+    return save_figure(fig, path)
+
+
+def proprio_dims(path: Path, table: dict[str, Any], floor: float = -1.0) -> Path:
+    """Proprio R² per dimension: encoded latent (the ceiling) beside predicted h=1 and h=5.
+
+    Bars below ``floor`` are cut there and labelled with their value, so one very negative
+    dimension does not flatten the rest.
+    """
+    names = list(table["names"])
+    series = [("encoded", table["encoded_r2"], "0.6")]
+    series += [(f"predicted h={k.removeprefix('predicted_r2_h')}", table[k], c)
+               for k, c in (("predicted_r2_h1", "C0"), ("predicted_r2_h5", "C1")) if k in table]
+    height = max(2.5, 0.8 + 0.09 * len(names) * len(series))
+    fig = new_figure(6.0, height)
+    ax = fig.add_subplot(1, 1, 1)
+    y, w = np.arange(len(names)), 0.8 / len(series)
+    for j, (label, vals, color) in enumerate(series):
+        v = np.array([np.nan if x is None else x for x in vals], dtype=np.float64)
+        pos = y + (j - (len(series) - 1) / 2) * w
+        ax.barh(pos, np.maximum(v, floor), height=w, color=color, label=label)
+        for p, x in zip(pos, v):
+            if np.isfinite(x) and x < floor:
+                ax.text(floor + 0.02, p, f"{x:.2f}", va="center", fontsize=5, color="w")
+    ax.set_yticks(y)
+    ax.set_yticklabels(names, fontsize=6)
+    ax.invert_yaxis()
+    ax.set_xlim(floor, 1.05)
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("R² of the proprio probe (held-out)")
+    ax.legend(fontsize=6, loc="lower left")
+    fig.subplots_adjust(left=0.28, right=0.97, bottom=0.5 / height, top=1 - 0.1 / height)
     return save_figure(fig, path)

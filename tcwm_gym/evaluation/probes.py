@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RidgeProbe", "r2_score", "rmse", "episode_folds", "heldout_probe", "cv_probe", "ALPHA", "FOLDS"]
+__all__ = ["RidgeProbe", "r2_score", "r2_per_dim", "rmse", "episode_folds", "heldout_probe", "cv_probe", "ALPHA", "FOLDS"]
 
 ALPHA = 1.0
 """Ridge penalty on standardised features."""
@@ -75,19 +75,29 @@ def _as2d(a: np.ndarray) -> np.ndarray:
     return a[:, None] if a.ndim == 1 else a.reshape(a.shape[0], -1)
 
 
-def r2_score(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """Uniform mean over non-constant target dims of ``1 - SS_res / SS_tot`` (NaN if none)."""
+def r2_per_dim(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
+    """``1 - SS_res / SS_tot`` of each target dim against its test mean; NaN for constant dims.
+
+    Raises:
+        ValueError: ``y`` and ``y_hat`` differ in shape.
+    """
     y, y_hat = _as2d(y), _as2d(y_hat)
     if y.shape != y_hat.shape:
         raise ValueError(f"y {y.shape} and y_hat {y_hat.shape} must have one shape")
     if y.shape[0] < 2:
-        return float("nan")
+        return np.full(y.shape[1], np.nan)
     ss_tot = ((y - y.mean(0)) ** 2).sum(0)
     ss_res = ((y - y_hat) ** 2).sum(0)
     keep = ss_tot > 1e-12 * y.shape[0]
-    if not keep.any():
-        return float("nan")
-    return float(np.mean(1.0 - ss_res[keep] / ss_tot[keep]))
+    out = np.full(y.shape[1], np.nan)
+    out[keep] = 1.0 - ss_res[keep] / ss_tot[keep]
+    return out
+
+
+def r2_score(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """Uniform mean over non-constant target dims of ``1 - SS_res / SS_tot`` (NaN if none)."""
+    per_dim = r2_per_dim(y, y_hat)
+    return float(np.nanmean(per_dim)) if np.isfinite(per_dim).any() else float("nan")
 
 
 def rmse(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -122,10 +132,11 @@ def episode_folds(episodes: np.ndarray, k: int = FOLDS, seed: int = 0) -> list[t
 
 def heldout_probe(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test: np.ndarray,
                   alpha: float = ALPHA) -> dict[str, float]:
-    """Fit on one set, score on another: ``{"r2", "rmse", "dims", "n_train", "n_test"}``."""
+    """Fit on one set, score on another: ``{"r2", "r2_per_dim", "rmse", "dims", "n_train", "n_test"}``."""
     probe = RidgeProbe.fit(x_train, y_train, alpha)
     pred = probe.predict(x_test)
-    return {"r2": r2_score(y_test, pred), "rmse": rmse(y_test, pred), "dims": int(_as2d(x_train).shape[1]),
+    return {"r2": r2_score(y_test, pred), "r2_per_dim": r2_per_dim(y_test, pred).tolist(),
+            "rmse": rmse(y_test, pred), "dims": int(_as2d(x_train).shape[1]),
             "n_train": int(len(x_train)), "n_test": int(len(x_test))}
 
 

@@ -2,7 +2,8 @@
 
 ``metrics.json`` holds everything (NaN is written as ``null``, so any JSON reader takes it);
 ``rollout.csv`` one row per horizon, ``probes.csv`` one row per (protocol, features, target),
-``robustness.csv`` (with ``--robustness``) one row per (condition, horizon). Every file is
+``robustness.csv`` (with ``--robustness``) one row per (condition, horizon), ``proprio_dims.csv``
+one row per proprio dimension (:mod:`tcwm_gym.evaluation.proprio_dims`). Every file is
 written atomically (temp file + rename), ``metrics.json`` after all the others, so its
 presence means the evaluation finished.
 """
@@ -22,6 +23,7 @@ import numpy as np
 from tcwm_gym.atomic import write_text_atomic
 from tcwm_gym.evaluation import check_figures
 from tcwm_gym.evaluation import figures as figs
+from tcwm_gym.evaluation.proprio_dims import dim_rows
 from tcwm_gym.evaluation.rollout import ValidationPass
 
 __all__ = ["FigureInputs", "write_outputs", "plain", "csv_text"]
@@ -85,6 +87,9 @@ def write_outputs(out: Path, m: dict[str, Any], fig: FigureInputs | None) -> dic
     files = {"rollout_csv": out / "rollout.csv", "probes_csv": out / "probes.csv"}
     write_text_atomic(files["rollout_csv"], csv_text(_rollout_rows(m["rollout"])))
     write_text_atomic(files["probes_csv"], csv_text(_probe_rows(m["probes"])))
+    if m.get("proprio_dims"):
+        files["proprio_dims_csv"] = out / "proprio_dims.csv"
+        write_text_atomic(files["proprio_dims_csv"], csv_text(dim_rows(m["proprio_dims"])))
     if m.get("robustness"):
         files["robustness_csv"] = out / "robustness.csv"
         write_text_atomic(files["robustness_csv"], csv_text(_robustness_rows(m["robustness"])))
@@ -110,6 +115,8 @@ def _write_figures(out: Path, m: dict[str, Any], fig: FigureInputs) -> dict[str,
         c["a4_partial_alignment"])
     if fig.robustness is not None:
         files["robustness"] = check_figures.robustness(out / "robustness.png", fig.robustness)
+    if m.get("proprio_dims"):
+        files["proprio_dims"] = figs.proprio_dims(out / "proprio_dims.png", m["proprio_dims"])
     curves = figs.training_curves(out / "training_curves.png", fig.log_csv)
     if curves is not None:
         files["training_curves"] = curves

@@ -28,7 +28,7 @@ from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache
 from tcwm_gym.world_model.api import TCWMWorldModel
 from tcwm_gym.evaluation.metrics import psnr, ssim
-from tcwm_gym.evaluation.probes import RidgeProbe, r2_score, rmse
+from tcwm_gym.evaluation.probes import RidgeProbe, r2_per_dim, rmse
 from tcwm_gym.evaluation.visual import resize_frames
 from tcwm_gym.world_model.heads import VisualDecoder
 
@@ -263,13 +263,15 @@ def rollout_table(val: ValidationPass, probes: dict[str, RidgeProbe]) -> dict[st
     """Per-horizon metrics of a finished pass over the windows that reach each horizon (NaN where none do).
 
     ``state_r2`` / ``state_rmse`` apply each state probe (fitted on encoded training latents)
-    to the *predicted* pooled latents.
+    to the *predicted* pooled latents; ``state_r2_per_dim[g][h]`` is the R² of each dim of group
+    ``g`` at horizon ``h + 1`` (``state_r2`` is their mean over the non-constant dims).
     """
     res, k = val.results(), val.k
     nan = [float("nan")] * k
     table: dict[str, Any] = {"horizon": list(range(1, k + 1)), "env_steps": [val.fs * h for h in range(1, k + 1)],
                              "n_windows": [0] * k, "latent_nmse": list(nan), "latent_nmse_copy_last": list(nan),
                              "state_r2": {g: list(nan) for g in probes}, "state_rmse": {g: list(nan) for g in probes},
+                             "state_r2_per_dim": {g: [[] for _ in range(k)] for g in probes},
                              "ssim": list(nan), "psnr": list(nan), "ssim_ceiling": list(nan), "psnr_ceiling": list(nan)}
     if not res:
         return table
@@ -283,7 +285,9 @@ def rollout_table(val: ValidationPass, probes: dict[str, RidgeProbe]) -> dict[st
         table["latent_nmse_copy_last"][h] = float(res["mse_copy"][m, h].mean() / var)
         for g, probe in probes.items():
             pred, true = probe.predict(res["pred_pooled"][m, h]), res["t_" + g][m, h]
-            table["state_r2"][g][h] = r2_score(true, pred)
+            per_dim = r2_per_dim(true, pred)
+            table["state_r2_per_dim"][g][h] = per_dim.tolist()
+            table["state_r2"][g][h] = float(np.nanmean(per_dim)) if np.isfinite(per_dim).any() else float("nan")
             table["state_rmse"][g][h] = rmse(true, pred)
         for key in ("ssim", "psnr", "ssim_ceiling", "psnr_ceiling"):
             table[key][h] = nanmean(res[key][m, h])

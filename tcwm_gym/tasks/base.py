@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["TaskSpec", "StepResult", "Task"]
+__all__ = ["TaskSpec", "StepResult", "Task", "indexed_names"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,19 @@ class TaskSpec:
     """The simulator the task wraps."""
     intrinsic_success: bool = False
     """Whether ``is_success(None)`` is meaningful (the task has its own success test)."""
+    proprio_names: tuple[str, ...] = ()
+    """Name of each proprio dimension, in order (empty: ``p0, p1, ...``)."""
+
+    def proprio_labels(self) -> tuple[str, ...]:
+        """``proprio_names``, or ``p0 .. p{proprio_dim-1}`` where a task gives none."""
+        if self.proprio_names:
+            return self.proprio_names
+        return tuple(f"p{i}" for i in range(self.proprio_dim))
+
+
+def indexed_names(parts: Sequence[tuple[str, int]]) -> tuple[str, ...]:
+    """``[("pos", 2), ("vel", 1)] -> ("pos[0]", "pos[1]", "vel[0]")``: names of a concatenated vector."""
+    return tuple(f"{key}[{i}]" for key, n in parts for i in range(n))
 
 
 @dataclass

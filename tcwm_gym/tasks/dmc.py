@@ -31,7 +31,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from tcwm_gym.tasks.base import StepResult, Task, TaskSpec
+from tcwm_gym.tasks.base import StepResult, Task, TaskSpec, indexed_names
 
 __all__ = ["DMCTask", "ReacherTask", "CheetahTask", "HopperTask", "ACTION_REPEAT"]
 
@@ -53,13 +53,16 @@ _RECIPE = (
 )
 
 
-def _dmc_spec(name: str, action_dim: int, proprio_dim: int, state_dim: int, camera: str,
+def _dmc_spec(name: str, action_dim: int, obs_parts: dict[str, int], state_dim: int, camera: str,
               source: str) -> TaskSpec:
+    # proprio() concatenates dm-control's observation dict in sorted key order.
+    parts = sorted(obs_parts.items())
     return TaskSpec(
         name=name,
         family="dmc",
         action_dim=action_dim,
-        proprio_dim=proprio_dim,
+        proprio_dim=sum(n for _, n in parts),
+        proprio_names=indexed_names(parts),
         state_dim=state_dim,
         image_size=128,
         camera=camera,
@@ -261,7 +264,7 @@ class ReacherTask(DMCTask):
     """
 
     domain, dmc_task = "reacher", "easy"
-    spec = _dmc_spec("reacher", 2, 6, 8, "fixed", "dm_control.suite reacher-easy")
+    spec = _dmc_spec("reacher", 2, {"position": 2, "to_target": 2, "velocity": 2}, 8, "fixed", "dm_control.suite reacher-easy")
 
     def _extra_state(self) -> np.ndarray:
         return self.physics.named.model.geom_pos["target", :2].copy()
@@ -293,7 +296,7 @@ class CheetahTask(DMCTask):
     """
 
     domain, dmc_task = "cheetah", "run"
-    spec = _dmc_spec("cheetah", 6, 17, 24, "side", "dm_control.suite cheetah-run")
+    spec = _dmc_spec("cheetah", 6, {"position": 8, "velocity": 9}, 24, "side", "dm_control.suite cheetah-run")
 
     def probe_groups(self) -> dict[str, np.ndarray]:
         return {"proprio": self.proprio(), "object": self._root_group()}
@@ -306,7 +309,7 @@ class HopperTask(DMCTask):
     """
 
     domain, dmc_task = "hopper", "hop"
-    spec = _dmc_spec("hopper", 4, 15, 18, "cam0", "dm_control.suite hopper-hop")
+    spec = _dmc_spec("hopper", 4, {"position": 6, "touch": 2, "velocity": 7}, 18, "cam0", "dm_control.suite hopper-hop")
 
     def probe_groups(self) -> dict[str, np.ndarray]:
         return {"proprio": self.proprio(), "object": self._root_group()}

@@ -80,6 +80,7 @@ class PointMazeTask(Task):
         family="navigation",
         action_dim=2,
         proprio_dim=4,
+        proprio_names=("x", "y", "vx", "vy"),
         state_dim=4,
         image_size=128,
         camera="topdown_free(lookat=(0,0,0), distance=5.0, elevation=-90, azimuth=90)",

@@ -80,6 +80,7 @@ class PushTTask(Task):
         family="pushing",
         action_dim=2,
         proprio_dim=5,
+        proprio_names=("agent_x", "agent_y", "agent_vx", "agent_vy", "contact"),
         state_dim=10,
         image_size=128,
         camera="topdown_2d",

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tcwm_gym.tasks.base import TaskSpec
+from tcwm_gym.tasks.base import TaskSpec, indexed_names
 from tcwm_gym.tasks.robosuite_base import (PROPRIO_DIM, PROPRIO_KEYS, RENDER_SETTINGS, RobosuiteTask,
                                            _quat_wxyz_to_xyzw)
 
@@ -29,6 +29,7 @@ _COMMON = dict(
     family="manipulation",
     action_dim=7,
     proprio_dim=PROPRIO_DIM,
+    proprio_names=indexed_names(PROPRIO_KEYS),
     camera="agentview",
     render_settings=RENDER_SETTINGS,
     default_policy="scripted",

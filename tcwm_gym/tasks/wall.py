@@ -126,6 +126,7 @@ class WallTask(Task):
         family="navigation",
         action_dim=2,
         proprio_dim=4,
+        proprio_names=("x", "y", "vx", "vy"),
         state_dim=4,
         image_size=128,
         camera="topdown_orthographic",

@@ -148,14 +148,14 @@ def test_output_files(run):
     _, _, _, ckpt, m = run
     out = ckpt.parent / "eval"
     assert m["out_dir"] == str(out)
-    names = ("metrics.json", "rollout.csv", "probes.csv", "rollout_strip.png", "rollout_error.png",
-             "training_curves.png", "latent_std.png", "assumption_checks.png")
+    names = ("metrics.json", "rollout.csv", "probes.csv", "proprio_dims.csv", "rollout_strip.png",
+             "rollout_error.png", "training_curves.png", "latent_std.png", "assumption_checks.png", "proprio_dims.png")
     for n in names:
         assert (out / n).stat().st_size > 0, n
     assert not list(out.glob("*.tmp"))
     import matplotlib.image as mpimg
 
-    for n in names[3:]:
+    for n in names[4:]:
         assert (out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         img = mpimg.imread(out / n)
         assert img.ndim == 3 and img.shape[0] > 50 and img.shape[1] > 50 and img.std() > 0
@@ -172,6 +172,24 @@ def test_output_files(run):
     assert probes[0] == "protocol,features,target,r2,r2_std,rmse,dims"
     assert any(r.startswith("train_to_val,z_s,proprio") for r in probes)
     assert any(r.startswith("cv5_by_episode,tokens,state") for r in probes)
+    dims = (out / "proprio_dims.csv").read_text().splitlines()
+    assert dims[0] == "dim,name,heldout_std,encoded_r2,r2_h1,r2_h5" and dims[1].startswith("0,x,")
+    assert len(dims) == 1 + 4  # the wall's x, y, vx, vy
+
+
+def test_proprio_r2_per_dim_averages_to_the_headline(run):
+    _, _, _, _, m = run
+    r, t = m["rollout"], m["proprio_dims"]
+    assert t["names"] == ["x", "y", "vx", "vy"]
+    for h in (1, 5):
+        per_dim = np.array(r["state_r2_per_dim"]["proprio"][h - 1], dtype=float)
+        assert r["state_r2"]["proprio"][h - 1] == pytest.approx(np.nanmean(per_dim))
+        assert t[f"predicted_r2_h{h}"] == pytest.approx(per_dim.tolist(), nan_ok=True)
+        assert m["summary"][f"state_r2_proprio_median_h{h}"] == pytest.approx(np.nanmedian(per_dim))
+    enc = m["probes"]["train_to_val"]["z"]["proprio"]
+    assert np.nanmean(enc["r2_per_dim"]) == pytest.approx(enc["r2"])
+    worst = m["summary"]["proprio_worst_dims_h1"]
+    assert worst[0]["r2"] == pytest.approx(np.nanmin(r["state_r2_per_dim"]["proprio"][0]))
 
 
 def test_deterministic_under_seed(run, tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tcwm_gym.evaluation.metrics import latent_utilisation, latent_variance, normalized_mse, psnr, ssim
-from tcwm_gym.evaluation.probes import RidgeProbe, cv_probe, episode_folds, heldout_probe, r2_score, rmse
+from tcwm_gym.evaluation.probes import RidgeProbe, cv_probe, episode_folds, heldout_probe, r2_per_dim, r2_score, rmse
 
 
 def test_ridge_recovers_a_linear_map_and_not_noise():
@@ -93,3 +93,14 @@ def test_ssim_matches_skimage_and_psnr():
     ref_p = [metrics.peak_signal_noise_ratio(x, y, data_range=255) for x, y in zip(a, b)]
     np.testing.assert_allclose(psnr(a, b), ref_p, rtol=1e-9)
     assert np.all(psnr(a, a) == pytest.approx(100.0))
+
+
+def test_r2_per_dim_scores_each_dim_and_skips_constant_ones():
+    rng = np.random.default_rng(0)
+    y = np.stack([rng.normal(size=200), rng.normal(size=200), np.full(200, 3.0)], axis=1)
+    pred = np.stack([y[:, 0], np.zeros(200), np.full(200, 3.0)], axis=1)
+    per_dim = r2_per_dim(y, pred)
+    assert per_dim[0] == pytest.approx(1.0) and per_dim[1] < 0.0 and np.isnan(per_dim[2])
+    assert r2_score(y, pred) == pytest.approx(np.nanmean(per_dim))
+    with pytest.raises(ValueError, match="one shape"):
+        r2_per_dim(y, pred[:, :2])

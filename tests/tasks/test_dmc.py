@@ -180,3 +180,11 @@ def test_no_intrinsic_success(name):
 def test_step_before_reset_raises():
     with pytest.raises(RuntimeError, match="reset"):
         make_task("hopper").step(np.zeros(4))
+
+
+def test_proprio_names_follow_the_observation_dict(task):
+    # proprio() concatenates dm-control's observation dict in sorted key order; the names must too.
+    task.reset(seed=0)
+    obs = task._require_env().task.get_observation(task.physics)
+    expected = tuple(f"{k}[{i}]" for k in sorted(obs) for i in range(np.asarray(obs[k]).size))
+    assert task.spec.proprio_names == expected and len(expected) == task.spec.proprio_dim
