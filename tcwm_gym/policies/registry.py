@@ -13,6 +13,8 @@ __all__ = ["make_policy", "policy_names"]
 _POLICIES: dict[tuple[str, str], str] = {
     ("pusht", "scripted"): "tcwm_gym.policies.pusht_scripted:PushTScriptedPolicy",
     ("pusht", "mixed"): "tcwm_gym.policies.pusht_scripted:PushTMixedPolicy",
+    ("wall", "drift"): "tcwm_gym.policies.drift:DriftPolicy",
+    ("pointmaze", "drift"): "tcwm_gym.policies.drift:DriftPolicy",
     ("lift", "scripted"): "tcwm_gym.policies.robosuite_scripted:LiftScriptedPolicy",
     ("can", "scripted"): "tcwm_gym.policies.robosuite_scripted:CanScriptedPolicy",
     ("square", "scripted"): "tcwm_gym.policies.robosuite_scripted:SquareScriptedPolicy",
