@@ -18,6 +18,10 @@ head (``wm.rollout(..., return_proprio=True)``) from the first frame alone:
 A row per (label, case) holds the mean |predicted − true| x per model step and the fraction of
 dots whose x error exceeds ``2`` units (the dot's radius) at the last step; kept per label in
 ``results/wall_contact_runs/`` and drawn in ``results/wall_contact.png``.
+
+``--datasets PATH... --dataset-labels LABEL...`` measures how much wall contact a Wall dataset
+holds (``results/wall_contact_data.{csv,md}``): the fraction of frames with the dot at a face of
+the dividing wall, and of episodes with at least ``PRESSED`` consecutive such frames.
 """
 
 from __future__ import annotations
@@ -31,6 +35,9 @@ import numpy as np
 from benchmarks.common import RESULTS, keep_row, kept_rows, stamp, write_results
 
 NAME = "wall_contact"
+DATA_NAME = "wall_contact_data"
+PRESSED = 15
+"""Consecutive frames at the wall face that count as an episode pressing against it (3 model steps)."""
 K = 5
 ERROR_UNITS = 2.0
 _OUTSIDE_DOOR = ((5.0, 20.0), (40.0, 59.0))
@@ -94,6 +101,32 @@ def run_checkpoint(path: str | Path, label: str, n: int = 100, seed: int = 0) ->
     return rows
 
 
+def dataset_contact(path: str | Path, label: str) -> dict[str, Any]:
+    """Wall-contact statistics of one Wall dataset (frames at the dividing wall's faces)."""
+    from tcwm_gym.data.dataset import OfflineDataset
+    from tcwm_gym.tasks.wall import DOT_RADIUS, WALL_HALF_WIDTH, WALL_X
+
+    faces = (WALL_X - WALL_HALF_WIDTH - DOT_RADIUS, WALL_X + WALL_HALF_WIDTH + DOT_RADIUS)
+    at_face, pressed = [], []
+    with OfflineDataset(path) as ds:
+        if ds.task != "wall":
+            raise ValueError(f"{path} is a {ds.task} dataset; the wall-contact statistics need a wall one")
+        policy = ds.summary().get("policy")
+        for i in range(len(ds)):
+            x = ds.episode(i, keys=("states",))["states"][:, 0]
+            at = (np.abs(x - faces[0]) < 1e-6) | (np.abs(x - faces[1]) < 1e-6)
+            at_face.append(at.mean())
+            longest = run = 0
+            for a in at:
+                run = run + 1 if a else 0
+                longest = max(longest, run)
+            pressed.append(longest >= PRESSED)
+        episodes, frames = len(ds), ds.num_frames
+    return {"label": label, "policy": policy, "episodes": episodes, "frames": frames,
+            "frames_at_wall_face": float(np.mean(at_face)), f"episodes_pressed_{PRESSED}": float(np.mean(pressed)),
+            "dataset": str(path), **stamp(None)}
+
+
 def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     """x error vs model step, one panel per case, one line per label."""
     from tcwm_gym.evaluation.figures import new_figure, save_figure
@@ -115,13 +148,25 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--checkpoints", nargs="+", required=True, help="Wall checkpoints")
-    p.add_argument("--labels", nargs="+", required=True, help="one label per checkpoint")
+    p.add_argument("--checkpoints", nargs="*", default=[], help="Wall checkpoints")
+    p.add_argument("--labels", nargs="*", default=[], help="one label per checkpoint")
+    p.add_argument("--datasets", nargs="*", default=[], help="Wall datasets whose wall contact is measured")
+    p.add_argument("--dataset-labels", nargs="*", default=[], help="one label per dataset")
     p.add_argument("--n", type=int, default=100, help="dots per case")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
-    if len(args.labels) != len(args.checkpoints):
-        raise SystemExit(f"{len(args.checkpoints)} checkpoints but {len(args.labels)} labels; give one label each")
+    if len(args.labels) != len(args.checkpoints) or len(args.dataset_labels) != len(args.datasets):
+        raise SystemExit(f"{len(args.checkpoints)} checkpoints / {len(args.datasets)} datasets but "
+                         f"{len(args.labels)} / {len(args.dataset_labels)} labels; give one label each")
+    for path, label in zip(args.datasets, args.dataset_labels):
+        keep_row(DATA_NAME, label, dataset_contact(path, label))
+    if args.datasets:
+        write_results(DATA_NAME, kept_rows(DATA_NAME), "Wall datasets: how often the dot presses against the wall",
+                      notes=f"frames_at_wall_face: fraction of frames with the dot's centre on a face of the "
+                            f"dividing wall; episodes_pressed_{PRESSED}: fraction of episodes with at least "
+                            f"{PRESSED} consecutive such frames.")
+    if not args.checkpoints:
+        return []
     for path, label in zip(args.checkpoints, args.labels):
         keep_row(NAME, label, {"rows": run_checkpoint(path, label, args.n, args.seed)})
     rows = [r for kept in kept_rows(NAME) for r in kept["rows"]]

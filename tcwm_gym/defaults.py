@@ -41,6 +41,8 @@ class DefaultRecipe:
     """Width of the proprio embedding joined to every patch token (robosuite's 43-D proprio needs more than 16)."""
     workers: int = 1
     """Collection workers."""
+    policy: str | None = None
+    """Behaviour policy of the collection (None: the task's own default)."""
 
     def model_overrides(self) -> dict[str, int]:
         """The model-config fields this recipe sets (the rest are the cpu profile's)."""
@@ -69,6 +71,28 @@ RECIPES: dict[str, DefaultRecipe] = {
 }
 
 
+def recipe_policy(task: str, recipe: DefaultRecipe) -> str:
+    """The behaviour policy a recipe collects with: its own, or the task's default."""
+    from tcwm_gym.tasks.registry import task_spec
+
+    return recipe.policy or task_spec(task).default_policy
+
+
+def check_policy(data: Path, policy: str) -> None:
+    """Refuse to reuse a dataset collected with another behaviour policy than the recipe's.
+
+    Raises:
+        ValueError: the dataset's policy differs (the message names the fix).
+    """
+    from tcwm_gym.data.dataset import OfflineDataset
+
+    with OfflineDataset(data) as ds:
+        found = ds.summary().get("policy")
+    if found is not None and found != policy:
+        raise ValueError(f"{data} was collected with policy {found!r}, the recipe asks for {policy!r}; "
+                         f"use another --work-dir or delete {data.parent}")
+
+
 def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, progress: bool = True,
                          **recipe_overrides: Any) -> tuple[Path, Path]:
     """Collect the task's default dataset and cache its EfficientNet-Lite0 tokens (once)."""
@@ -84,7 +108,9 @@ def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed
     data = work / f"{task}.h5"
     if not data.exists():
         collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
-                              seed=seed, workers=recipe.workers), progress=progress)
+                              seed=seed, workers=recipe.workers, policy=recipe.policy), progress=progress)
+    else:
+        check_policy(data, recipe_policy(task, recipe))
     cache = embedding_path(data, "efficientnet-lite0")
     if not cache.exists():
         embed_dataset(data, load_encoder("efficientnet-lite0"), progress=progress)

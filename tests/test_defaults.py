@@ -27,3 +27,16 @@ def test_overrides_follow_replaced_fields():
     assert recipe.model_overrides() == {"frameskip": 3, "proprio_emb_dim": 32}
     with pytest.raises(ValueError):
         get_profile("cpu", **dataclasses.replace(recipe, proprio_emb_dim=0).model_overrides())
+
+
+def test_a_dataset_of_another_policy_is_not_reused(tmp_path):
+    from conftest import write_dot_dataset
+
+    from tcwm_gym.defaults import check_policy, recipe_policy
+
+    path = write_dot_dataset(tmp_path / "dots.h5", episodes=2, length=8, size=16)  # a "random" wall dataset
+    check_policy(path, "random")
+    with pytest.raises(ValueError, match="collected with policy 'random', the recipe asks for 'drift'"):
+        check_policy(path, "drift")
+    assert recipe_policy("wall", RECIPES["wall"]) == (RECIPES["wall"].policy or "random")
+    assert recipe_policy("pusht", DefaultRecipe(episodes=1)) == "mixed"

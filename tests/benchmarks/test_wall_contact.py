@@ -41,3 +41,19 @@ def test_rows_for_a_tiny_checkpoint(wall_checkpoint, tmp_path, monkeypatch):
     assert (tmp_path / "results" / "wall_contact.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="one label each"):
         wall_contact.main(["--checkpoints", str(ckpt), "--labels", "a", "b"])
+
+
+def test_dataset_contact_counts_frames_at_the_wall_face(tmp_path, monkeypatch):
+    from tcwm_gym.data.collect import CollectConfig, collect
+
+    monkeypatch.setattr(common, "RESULTS", tmp_path / "results")
+    out = {}
+    for policy in ("random", "drift"):
+        path = tmp_path / f"{policy}.h5"
+        collect(CollectConfig(task="wall", episodes=12, max_steps=60, out=str(path), policy=policy, image_size=16),
+                progress=False)
+        out[policy] = wall_contact.dataset_contact(path, policy)
+    assert out["drift"]["policy"] == "drift" and out["random"]["episodes"] == 12
+    assert 0.0 <= out["random"]["frames_at_wall_face"] < out["drift"]["frames_at_wall_face"] <= 1.0
+    wall_contact.main(["--datasets", str(tmp_path / "drift.h5"), "--dataset-labels", "d"])
+    assert (tmp_path / "results" / "wall_contact_data.md").read_text().count("| d |") == 1
