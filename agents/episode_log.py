@@ -37,12 +37,25 @@ class EpisodeLog:
     Args:
         folder: the run's output folder.
         fingerprint: JSON-able settings that make two runs the same run.
+        added: fingerprint keys newer than some logs on disk: a log whose fingerprint lacks exactly
+            these keys and agrees on all others is resumed, and :meth:`start` upgrades its header.
     """
 
-    def __init__(self, folder: str | Path, fingerprint: dict[str, Any]) -> None:
+    def __init__(self, folder: str | Path, fingerprint: dict[str, Any], added: tuple[str, ...] = ()) -> None:
         self.folder = Path(folder)
         self.path = self.folder / PARTIAL
         self.fingerprint = json.loads(json.dumps(fingerprint, sort_keys=True, default=str))
+        self.added = tuple(added)
+
+    def _same_run(self, old: Any) -> bool:
+        if old == self.fingerprint:
+            return True
+        if not isinstance(old, dict) or not self.added or any(k in old for k in self.added):
+            return False
+        if old != {k: v for k, v in self.fingerprint.items() if k not in self.added}:
+            return False
+        log.info("%s predates the fingerprint keys %s; resuming it and adding them", self.path, ", ".join(self.added))
+        return True
 
     def load(self) -> list[dict[str, Any]]:
         """Rows of the episodes a previous run with the same settings finished (``[]`` if none)."""
@@ -53,7 +66,7 @@ class EpisodeLog:
             head = json.loads(lines[0]) if lines else {}
         except json.JSONDecodeError:
             head = {}
-        if head.get("fingerprint") != self.fingerprint:
+        if not self._same_run(head.get("fingerprint")):
             log.warning("%s was written with other settings; starting this run from episode 0", self.path)
             return []
         rows = []

@@ -48,6 +48,9 @@ __all__ = ["PlanEvalConfig", "run_plan_eval"]
 
 log = logging.getLogger(__name__)
 
+FINGERPRINT_ADDED = ("checkpoint_header",)
+"""Fingerprint keys that episode logs written before them lack (resumed, then upgraded)."""
+
 
 @dataclass(frozen=True)
 class PlanEvalConfig:
@@ -239,7 +242,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     goal_options = _goal_options(cfg, st, wm)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb)
     agent = _make_agent(cfg, st, wm, env, run_seed)
-    done = EpisodeLog(out, _fingerprint(cfg))
+    done = EpisodeLog(out, _fingerprint(cfg), added=FINGERPRINT_ADDED)
     rows = done.load()[: cfg.episodes]
     if rows:
         log.info("resuming %s at episode %d of %d", out, len(rows), cfg.episodes)
@@ -278,7 +281,18 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     """The settings that make two runs one run: all but the episode count, the output and CPU threads."""
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "threads", "strip_episodes")}
-    return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None}
+    # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.
+    return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None,
+            "checkpoint_header": header_hash(ckpt) if ckpt.is_file() else None}
+
+
+def header_hash(ckpt: Path) -> str:
+    """Short hash of a checkpoint's header (its training date, data, metrics and recipe differ per build)."""
+    import hashlib
+
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    return hashlib.sha1(json.dumps(read_header(ckpt), sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
 def _summary(rows: list[dict[str, Any]], cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any,

@@ -210,3 +210,29 @@ def test_a_run_with_other_settings_does_not_reuse_finished_episodes(tmp_path, wa
     s = run_plan_eval(cfg, progress=False)
     assert s["episodes"] == 2 and [int(r["seed"]) for r in csv.DictReader((tmp_path / "r" / "episodes.csv").open())] \
         == [99, 100]
+
+
+def test_a_rebuilt_checkpoint_at_the_same_path_does_not_reuse_episodes(tmp_path, wall_checkpoint):
+    import shutil
+
+    from agents.episode_log import EpisodeLog
+    from agents.plan_eval import FINGERPRINT_ADDED, _fingerprint
+    from tcwm_gym.world_model.checkpoint import read_checkpoint, save_checkpoint
+
+    src, _ = wall_checkpoint
+    ckpt = tmp_path / "m.safetensors"
+    shutil.copyfile(src, ckpt)
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="random", episodes=2, out=str(tmp_path / "r"))
+    first = _fingerprint(cfg)
+    EpisodeLog(tmp_path / "r", first).start([{"seed": 99, "success": True}])
+    weights, head = read_checkpoint(ckpt)
+    head.pop("format", None)
+    save_checkpoint(ckpt, weights, {**head, "train": {**head["train"], "date": "another build"}})
+    again = EpisodeLog(tmp_path / "r", _fingerprint(cfg), added=FINGERPRINT_ADDED)
+    assert again.load() == []
+    # A log written before the header hash existed is resumed (and its header upgraded on start).
+    old = {k: v for k, v in first.items() if k != "checkpoint_header"}
+    EpisodeLog(tmp_path / "o", old).start([{"seed": 99, "success": False}])
+    resumed = EpisodeLog(tmp_path / "o", first, added=FINGERPRINT_ADDED)
+    assert resumed.load() == [{"seed": 99, "success": False}]
+    assert EpisodeLog(tmp_path / "o", {**first, "seed": 7}, added=FINGERPRINT_ADDED).load() == []
