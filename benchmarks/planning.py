@@ -168,7 +168,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
 
     want = requested(args, protocol, task in args.ldp_tasks)
     sid = settings_id(want)
-    ckpt = checkpoint(args.wm_runs, task, method if method in MODELS else "tcwm", seed)
+    # The baselines plan through no model; they borrow the TC-WM run's checkpoint for the env's latents.
+    ckpt = checkpoint(args.wm_runs, task, "tcwm" if method in BASELINES.values() else method, seed)
     ident = model_identity(ckpt)
     name = f"waypoint-la{args.wp_lookahead}" if planner == "waypoint" else planner  # lookahead is not in `want`
     key = f"{task}-{protocol}-{name}-{method}-s{seed}-{sid}"
@@ -250,7 +251,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--cem-tasks", nargs="*", default=["wall", "pointmaze", "pusht", "reacher"])
     p.add_argument("--ldp-tasks", nargs="*", default=[], help="robosuite tasks planned with LDP (lift can square)")
     p.add_argument("--protocol", nargs="+", choices=PROTOCOLS, default=PROTOCOLS)
-    p.add_argument("--methods", nargs="*", choices=MODELS, default=MODELS, help="world models planned through")
+    p.add_argument("--methods", nargs="*", default=MODELS,
+                   help="world models planned through: run folders <wm-runs>/<task>/<method>-s<seed> "
+                        "(tcwm, dinowm, or any other variant trained there, e.g. an ablation)")
     p.add_argument("--baselines", nargs="*", choices=list(BASELINES), default=list(BASELINES))
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
     p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds 99 + k)")

@@ -166,3 +166,18 @@ def test_waypoint_rows_are_their_own_cells_and_record_the_lookahead(results, wm_
     other = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-lookahead", "2"])
     r2 = planning.run_row("wall", "strict", "waypoint", "tcwm", 0, other)  # another lookahead: not the kept row
     assert "wp_lookahead=2" in r2["settings"]
+
+
+def test_any_trained_variant_can_be_planned_through_and_gets_its_own_rows(results, wm_runs, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(wm_runs / "wall" / "tcwm-s0", runs / "wall" / "tcwm_other-s0")
+    shutil.copytree(wm_runs / "wall" / "tcwm-s0", runs / "wall" / "tcwm-s0")
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(runs), "--protocol", "strict", "--cem-tasks", "wall",
+                                         "--seeds", "0", "--methods", "tcwm_other", "--baselines", "random"])
+    assert ("wall", "strict", "cem", "tcwm_other", 0) in planning.cells(args)
+    r = planning.run_row("wall", "strict", "cem", "tcwm_other", 0, args)
+    assert r["method"] == "tcwm_other" and any((runs / "wall" / "tcwm_other-s0").glob("plan-strict-cem-*"))
+    base = planning.run_row("wall", "strict", "random", "none", 0, args)  # borrows the tcwm run's checkpoint
+    assert base["method"] == "none" and base["episodes"] == 2
+    with pytest.raises(FileNotFoundError, match="--variants missing_variant"):
+        planning.run_row("wall", "strict", "cem", "missing_variant", 0, args)
