@@ -50,7 +50,8 @@ class DefaultRecipe:
 
 
 # Sized for a 2-core CPU: each build trains 3 000 optimiser steps (~8-12 min at 1 thread on the
-# cpu profile; Push-T 6 000, whose held-out error was still falling at 3 000) on enough episodes
+# cpu profile; Push-T and Hopper 6 000, whose held-out error was still falling at 3 000: Hopper's
+# R² h=1 / h=5 0.80 / 0.47 -> 0.82 / 0.59, benchmarks/results/recipe_trials.md) on enough episodes
 # that the held-out error is not an over-fitting artefact.
 # Episodes are long enough for 10-step open-loop evaluation (3 history frames + 10 model steps);
 # DMC and robosuite use frameskip 2 (scripted manipulation demos end at success, Lift ~35 steps).
@@ -62,7 +63,7 @@ RECIPES: dict[str, DefaultRecipe] = {
     "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3, steps=6000),
     "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
-    "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3),
+    "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3, steps=6000),
     "lift": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),
     # A 16-d proprio embedding caps a linear read of Can's 43-D proprio from the latent at R² 0.88;
     # 48 lifts it to 0.93 and the R² from the predicted latent from 0.73 to 0.80 (h=1).
