@@ -283,16 +283,13 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "threads", "strip_episodes")}
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.
     return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None,
-            "checkpoint_header": header_hash(ckpt) if ckpt.is_file() else None}
+            "checkpoint_header": _header_digest(ckpt) if ckpt.is_file() else None}
 
 
-def header_hash(ckpt: Path) -> str:
-    """Short hash of a checkpoint's header (its training date, data, metrics and recipe differ per build)."""
-    import hashlib
+def _header_digest(ckpt: Path) -> str:
+    from tcwm_gym.world_model.checkpoint import header_digest, read_header
 
-    from tcwm_gym.world_model.checkpoint import read_header
-
-    return hashlib.sha1(json.dumps(read_header(ckpt), sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return header_digest(read_header(ckpt), length=12)
 
 
 def _summary(rows: list[dict[str, Any]], cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any,

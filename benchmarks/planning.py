@@ -74,12 +74,12 @@ def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
 
 def model_identity(ckpt: Path) -> dict[str, Any]:
     """Optimiser steps done and requested (checkpoint header ``train``) and a hash of the whole header."""
-    from tcwm_gym.world_model.checkpoint import read_header
+    from tcwm_gym.world_model.checkpoint import header_digest, read_header
 
     head = read_header(ckpt)
     train = head.get("train", {})
     return {"wm_steps": int(train.get("step", -1)), "wm_budget": int(train.get("steps", -1)),
-            "wm_id": settings_id(head)}
+            "wm_id": header_digest(head)}
 
 
 def ldp_settings(args: argparse.Namespace, goal: bool) -> dict[str, Any]:

@@ -35,7 +35,7 @@ def _worst(t: dict[str, Any], k: int) -> str:
     """``name: R² h1 / h5 (encoded; held-out std)`` of the k-th worst dim at h = 1."""
     if len(t["worst_h1"]) <= k:
         return ""
-    i = t["names"].index(t["worst_h1"][k]["name"])
+    i = t["worst_h1"][k]["dim"]
     h5 = t.get("predicted_r2_h5", [float("nan")] * len(t["names"]))[i]
     return (f"{t['names'][i]}: {t['predicted_r2_h1'][i]:.3f} / {h5:.3f} "
             f"(enc {t['encoded_r2'][i]:.3f}; std {t['heldout_std'][i]:.3g})")

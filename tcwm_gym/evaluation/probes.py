@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RidgeProbe", "r2_score", "r2_per_dim", "rmse", "episode_folds", "heldout_probe", "cv_probe", "ALPHA", "FOLDS"]
+__all__ = ["RidgeProbe", "r2_score", "r2_per_dim", "mean_r2", "rmse", "episode_folds", "heldout_probe", "cv_probe", "ALPHA", "FOLDS"]
 
 ALPHA = 1.0
 """Ridge penalty on standardised features."""
@@ -94,10 +94,15 @@ def r2_per_dim(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
     return out
 
 
+def mean_r2(per_dim: np.ndarray) -> float:
+    """Uniform mean of per-dim R² over the dims that have one (NaN when none do)."""
+    per_dim = np.asarray(per_dim, dtype=np.float64)
+    return float(np.nanmean(per_dim)) if np.isfinite(per_dim).any() else float("nan")
+
+
 def r2_score(y: np.ndarray, y_hat: np.ndarray) -> float:
     """Uniform mean over non-constant target dims of ``1 - SS_res / SS_tot`` (NaN if none)."""
-    per_dim = r2_per_dim(y, y_hat)
-    return float(np.nanmean(per_dim)) if np.isfinite(per_dim).any() else float("nan")
+    return mean_r2(r2_per_dim(y, y_hat))
 
 
 def rmse(y: np.ndarray, y_hat: np.ndarray) -> float:

@@ -68,7 +68,8 @@ def proprio_dim_table(names: Sequence[str], y_val: np.ndarray, encoded_r2: Seque
         table[f"median_h{h}"] = _median(table[f"predicted_r2_h{h}"])
     h1 = table.get("predicted_r2_h1", [float("nan")] * d)
     ranked = sorted((i for i in range(d) if math.isfinite(h1[i])), key=lambda i: h1[i])[:WORST]
-    table["worst_h1"] = [{"name": names[i], "r2": h1[i], "heldout_std": table["heldout_std"][i]} for i in ranked]
+    table["worst_h1"] = [{"dim": i, "name": names[i], "r2": h1[i], "heldout_std": table["heldout_std"][i]}
+                         for i in ranked]
     return table
 
 

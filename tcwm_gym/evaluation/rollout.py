@@ -28,7 +28,7 @@ from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache
 from tcwm_gym.world_model.api import TCWMWorldModel
 from tcwm_gym.evaluation.metrics import psnr, ssim
-from tcwm_gym.evaluation.probes import RidgeProbe, r2_per_dim, rmse
+from tcwm_gym.evaluation.probes import RidgeProbe, mean_r2, r2_per_dim, rmse
 from tcwm_gym.evaluation.visual import resize_frames
 from tcwm_gym.world_model.heads import VisualDecoder
 
@@ -287,7 +287,7 @@ def rollout_table(val: ValidationPass, probes: dict[str, RidgeProbe]) -> dict[st
             pred, true = probe.predict(res["pred_pooled"][m, h]), res["t_" + g][m, h]
             per_dim = r2_per_dim(true, pred)
             table["state_r2_per_dim"][g][h] = per_dim.tolist()
-            table["state_r2"][g][h] = float(np.nanmean(per_dim)) if np.isfinite(per_dim).any() else float("nan")
+            table["state_r2"][g][h] = mean_r2(per_dim)
             table["state_rmse"][g][h] = rmse(true, pred)
         for key in ("ssim", "psnr", "ssim_ceiling", "psnr_ceiling"):
             table[key][h] = nanmean(res[key][m, h])

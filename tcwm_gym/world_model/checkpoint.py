@@ -18,7 +18,7 @@ import torch
 from tcwm_gym.errors import CheckpointError
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
-__all__ = ["CKPT_FORMAT", "save_checkpoint", "read_header", "read_checkpoint"]
+__all__ = ["CKPT_FORMAT", "save_checkpoint", "read_header", "read_checkpoint", "header_digest"]
 
 CKPT_FORMAT = "tcwm-gym-checkpoint/1"
 
@@ -84,3 +84,11 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str
     except Exception as exc:
         raise CheckpointError(f"checkpoint {path} is corrupt ({exc.__class__.__name__}); re-train it") from None
     return state, head
+
+
+def header_digest(header: dict[str, Any], length: int = 10) -> str:
+    """Short sha1 of a header's JSON (sorted keys): tells two builds apart even when their sizes agree."""
+    import hashlib
+    import json
+
+    return hashlib.sha1(json.dumps(header, sort_keys=True, default=str).encode()).hexdigest()[:length]
