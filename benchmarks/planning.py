@@ -54,6 +54,9 @@ BASELINES = {"random": "none", "oracle": "simulator"}
 EPISODE_SEED = 99
 
 
+SHIPPED_RUNS = Path("runs/shipped")  # where --wm-runs shipped links the package's checkpoints
+
+
 def settings_id(settings: dict[str, Any]) -> str:
     """Short stable hash of a settings dict (part of each kept row's key)."""
     return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:10]
@@ -65,11 +68,40 @@ def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
     Raises:
         FileNotFoundError: the world-model benchmark has not trained it yet.
     """
+    if str(wm_runs) == "shipped":
+        return shipped_run(task, model, seed)
     path = Path(wm_runs) / task / f"{model}-s{seed}" / "best.safetensors"
     if not path.exists():
         raise FileNotFoundError(f"{path} missing: run `python -m benchmarks.world_model --tasks {task} "
                                 f"--variants {model} --seeds {seed}` first")
     return path
+
+
+def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUNS) -> Path:
+    """``--wm-runs shipped``: the package's checkpoint of ``task`` linked as ``<root>/<task>/tcwm-s0/best.safetensors``.
+
+    The plan logs land next to the link (as for a benchmark run), never inside the installed package.
+
+    Raises:
+        FileNotFoundError: asked for another method or seed (only TC-WM seed 0 is shipped) or the task has no
+            shipped checkpoint.
+    """
+    from tcwm_gym.envs.model_source import default_checkpoint
+
+    if (model, seed) != ("tcwm", 0):
+        raise FileNotFoundError(f"--wm-runs shipped holds TC-WM seed 0 only, not {model} seed {seed}: "
+                                "pass --methods tcwm --seeds 0 or a world-model benchmark folder")
+    src = default_checkpoint(task)
+    if not src.exists():
+        raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}` first")
+    run = Path(root) / task / "tcwm-s0"
+    run.mkdir(parents=True, exist_ok=True)
+    for ext in (".safetensors", ".json"):
+        link, target = run / f"best{ext}", src.with_suffix(ext).resolve()
+        if target.exists() and not (link.is_symlink() and link.resolve() == target):
+            link.unlink(missing_ok=True)
+            link.symlink_to(target)
+    return run / "best.safetensors"
 
 
 def model_identity(ckpt: Path) -> dict[str, Any]:
@@ -273,7 +305,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--wp-lookahead", type=int, default=8, help="waypoint: path hops to the subgoal")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
-    p.add_argument("--wm-runs", default="runs/bench-wm/runs", help="world-model benchmark runs")
+    p.add_argument("--wm-runs", default="runs/bench-wm/runs",
+                   help="world-model benchmark runs, or `shipped` for the package's checkpoints (TC-WM seed 0)")
     p.add_argument("--time-plans", action="store_true",
                    help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
     p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")

@@ -181,3 +181,22 @@ def test_any_trained_variant_can_be_planned_through_and_gets_its_own_rows(result
     assert base["method"] == "none" and base["episodes"] == 2
     with pytest.raises(FileNotFoundError, match="--variants missing_variant"):
         planning.run_row("wall", "strict", "cem", "missing_variant", 0, args)
+
+
+def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs):
+    """`--wm-runs shipped` links the default checkpoint (never copies or writes into the package) and refuses
+    what is not shipped."""
+    src_dir = tmp_path / "ckpts"
+    src_dir.mkdir()
+    for ext in (".safetensors", ".json"):
+        shutil.copy(wm_runs / "wall" / "tcwm-s0" / f"best{ext}", src_dir / f"wall{ext}")
+    monkeypatch.setenv("TCWM_CHECKPOINT_DIR", str(src_dir))
+    path = planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped")
+    assert path == tmp_path / "shipped" / "wall" / "tcwm-s0" / "best.safetensors"
+    assert path.is_symlink() and path.resolve() == (src_dir / "wall.safetensors").resolve()
+    assert (path.parent / "best.json").resolve() == (src_dir / "wall.json").resolve()
+    assert planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
+    with pytest.raises(FileNotFoundError, match="TC-WM seed 0 only"):
+        planning.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
+    with pytest.raises(FileNotFoundError, match="build-default pusht"):
+        planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
