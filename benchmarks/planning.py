@@ -80,21 +80,27 @@ def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
 def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUNS) -> Path:
     """``--wm-runs shipped``: the package's checkpoint of ``task`` linked as ``<root>/<task>/tcwm-s0/best.safetensors``.
 
-    The plan logs land next to the link (as for a benchmark run), never inside the installed package.
+    Seed 0 is the shipped checkpoint; seed ``k > 0`` is the same recipe rebuilt with ``tcwm build-default TASK
+    --seed k`` (its own data, split and training) into ``<root>/<task>/tcwm-s<k>/``. The plan logs land next to
+    the checkpoint (as for a benchmark run), never inside the installed package.
 
     Raises:
-        FileNotFoundError: asked for another method or seed (only TC-WM seed 0 is shipped) or the task has no
-            shipped checkpoint.
+        FileNotFoundError: another method (only TC-WM is shipped), a seed not built yet, or no shipped checkpoint.
     """
     from tcwm_gym.envs.model_source import default_checkpoint
 
-    if (model, seed) != ("tcwm", 0):
-        raise FileNotFoundError(f"--wm-runs shipped holds TC-WM seed 0 only, not {model} seed {seed}: "
-                                "pass --methods tcwm --seeds 0 or a world-model benchmark folder")
+    run = Path(root) / task / f"tcwm-s{seed}"
+    if model != "tcwm":
+        raise FileNotFoundError(f"--wm-runs shipped holds TC-WM only, not {model}: pass --methods tcwm or a "
+                                "world-model benchmark folder")
+    if seed != 0:
+        if not (run / "best.safetensors").exists():
+            raise FileNotFoundError(f"{run / 'best.safetensors'} missing: run `tcwm build-default {task} --seed {seed} "
+                                    f"--work-dir runs/defaults-s{seed} --out {run / 'best.safetensors'}` first")
+        return run / "best.safetensors"
     src = default_checkpoint(task)
     if not src.exists():
         raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}` first")
-    run = Path(root) / task / "tcwm-s0"
     run.mkdir(parents=True, exist_ok=True)
     for ext in (".safetensors", ".json"):
         link, target = run / f"best{ext}", src.with_suffix(ext).resolve()
@@ -306,7 +312,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
-                   help="world-model benchmark runs, or `shipped` for the package's checkpoints (TC-WM seed 0)")
+                   help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k rebuilt by "
+                        "`tcwm build-default TASK --seed k` into runs/shipped/TASK/tcwm-sK)")
     p.add_argument("--time-plans", action="store_true",
                    help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
     p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")

@@ -196,7 +196,13 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     assert path.is_symlink() and path.resolve() == (src_dir / "wall.safetensors").resolve()
     assert (path.parent / "best.json").resolve() == (src_dir / "wall.json").resolve()
     assert planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
-    with pytest.raises(FileNotFoundError, match="TC-WM seed 0 only"):
+    with pytest.raises(FileNotFoundError, match="TC-WM only"):
         planning.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
+    with pytest.raises(FileNotFoundError, match="build-default wall --seed 1"):
+        planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped")
+    rebuilt = tmp_path / "shipped" / "wall" / "tcwm-s1" / "best.safetensors"
+    rebuilt.parent.mkdir(parents=True)
+    shutil.copy(src_dir / "wall.safetensors", rebuilt)
+    assert planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped") == rebuilt
     with pytest.raises(FileNotFoundError, match="build-default pusht"):
         planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
