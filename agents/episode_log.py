@@ -39,11 +39,14 @@ class EpisodeLog:
         fingerprint: JSON-able settings that make two runs the same run.
         added: fingerprint keys newer than some logs on disk: a log whose fingerprint lacks exactly
             these keys and agrees on all others is resumed, and :meth:`start` upgrades its header.
+        path: the rows' file, when it lives elsewhere than ``folder/episodes.partial.jsonl`` (e.g. beside
+            committed benchmark results, so a run outlives its scratch folder); drawn frames stay in ``folder``.
     """
 
-    def __init__(self, folder: str | Path, fingerprint: dict[str, Any], added: tuple[str, ...] = ()) -> None:
+    def __init__(self, folder: str | Path, fingerprint: dict[str, Any], added: tuple[str, ...] = (),
+                 path: str | Path | None = None) -> None:
         self.folder = Path(folder)
-        self.path = self.folder / PARTIAL
+        self.path = Path(path) if path is not None else self.folder / PARTIAL
         self.fingerprint = json.loads(json.dumps(fingerprint, sort_keys=True, default=str))
         self.added = tuple(added)
 
@@ -80,6 +83,7 @@ class EpisodeLog:
     def start(self, rows: list[dict[str, Any]]) -> None:
         """Rewrite the file with the fingerprint and ``rows`` (drops a cut-short tail)."""
         self.folder.mkdir(parents=True, exist_ok=True)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(self.path) as tmp:
             lines = [json.dumps({"fingerprint": self.fingerprint})] + [json.dumps(r) for r in rows]
             tmp.write_text("\n".join(lines) + "\n")

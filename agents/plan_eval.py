@@ -104,6 +104,8 @@ class PlanEvalConfig:
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
     """Output folder (default: <checkpoint dir>/plan-<protocol>-<planner>[-<perturb>])."""
+    episode_log: str | None = None
+    """File keeping finished episodes so a killed run resumes (default: <out>/episodes.partial.jsonl)."""
     strip_episodes: int = 3
     """Episodes drawn in episodes.png."""
     threads: int = 1
@@ -242,7 +244,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     goal_options = _goal_options(cfg, st, wm)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb)
     agent = _make_agent(cfg, st, wm, env, run_seed)
-    done = EpisodeLog(out, _fingerprint(cfg), added=FINGERPRINT_ADDED)
+    done = EpisodeLog(out, _fingerprint(cfg), added=FINGERPRINT_ADDED, path=cfg.episode_log)
     rows = done.load()[: cfg.episodes]
     if rows:
         log.info("resuming %s at episode %d of %d", out, len(rows), cfg.episodes)
@@ -278,9 +280,10 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
 
 
 def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
-    """The settings that make two runs one run: all but the episode count, the output and CPU threads."""
+    """The settings that make two runs one run: all but the episode count, where outputs go and CPU threads."""
     ckpt = Path(cfg.checkpoint)
-    fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "threads", "strip_episodes")}
+    fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
+                                                                 "strip_episodes")}
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.
     return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None,
             "checkpoint_header": _header_digest(ckpt) if ckpt.is_file() else None}

@@ -28,7 +28,10 @@ Every run uses episode seeds ``99 + k``. A CEM option left unset takes the proto
 dataset and latents (checkpoint header). A row records the settings actually used, the world-model
 steps done (checkpoint header) and the load average before and after the run. Rows are kept
 under ``results/planning_runs/`` keyed by task, protocol, planner, method, seed and a hash of the
-requested settings, and are reused only while the checkpoint is unchanged. Tables:
+requested settings, and are reused only while the checkpoint is unchanged; beside each row,
+``<key>.episodes.csv`` holds its episodes, and a row still running keeps its finished episodes in
+``<key>.partial.jsonl`` there (committed), so it resumes from any checkout of the repository.
+``--wm-runs shipped`` plans through the package's own checkpoints. Tables:
 :mod:`benchmarks.planning_tables`; ``--time-plans``: :mod:`benchmarks.planning_timing`.
 """
 
@@ -42,6 +45,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from benchmarks import common
 from benchmarks.common import QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
 
 SCHEMA = 2
@@ -110,6 +114,17 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
     return run / "best.safetensors"
 
 
+def episode_rows(key: str, partial: bool = False) -> Path:
+    """Per-episode rows of the row ``key``, committed beside it in ``results/planning_runs/``.
+
+    ``partial``: the finished episodes of a row still running (``<key>.partial.jsonl``). It lives here rather
+    than in the run folder so a row that outlasts a working session resumes from a clean checkout; the final
+    ``<key>.episodes.csv`` lets every success count be checked episode by episode.
+    """
+    # common.RESULTS is read at call time: tests redirect the results folder
+    return common.RESULTS / "planning_runs" / f"{key}.{'partial.jsonl' if partial else 'episodes.csv'}"
+
+
 def model_identity(ckpt: Path) -> dict[str, Any]:
     """Optimiser steps done and requested (checkpoint header ``train``) and a hash of the whole header."""
     from tcwm_gym.world_model.checkpoint import header_digest, read_header
@@ -159,8 +174,6 @@ def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
 
 def keep_loss_curve(ldp_dir: Path, key: str) -> None:
     """Copy the LDP planner's training-loss curve next to the results (``ldp_curves/<key>_loss.*``)."""
-    from benchmarks import common  # read at call time: the results folder can be redirected
-
     dest = common.RESULTS / "ldp_curves"
     dest.mkdir(parents=True, exist_ok=True)
     for ext in ("csv", "png"):
@@ -226,9 +239,11 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
                          wp_lookahead=args.wp_lookahead,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
+                         episode_log=str(episode_rows(key, partial=True)),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
+    shutil.copyfile(Path(s["out"]) / "episodes.csv", episode_rows(key))
     ldp = None if ldp_dir is None else _ldp_used(ldp_dir)
     used = used_settings(planner, s, ldp)
     low, high = s["success_ci95"]

@@ -195,6 +195,37 @@ def test_a_killed_run_resumes_at_its_first_unfinished_episode(tmp_path, wall_che
     assert not (out / "episodes.partial.jsonl").exists() and not list(out.glob("strip_*.npz"))
 
 
+def test_an_episode_log_kept_elsewhere_outlives_the_output_folder(tmp_path, wall_checkpoint, monkeypatch):
+    """`episode_log=` keeps the rows outside `out`: the scratch folder can be lost and the run still resumes."""
+    import shutil
+
+    import agents.plan_eval as plan_eval
+
+    ckpt, _ = wall_checkpoint
+    kept = tmp_path / "results" / "row.partial.jsonl"
+    base = dict(checkpoint=str(ckpt), planner="random", episodes=3, seed=99, max_steps=6, execute=1, max_replans=2,
+                strip_episodes=0, episode_log=str(kept))
+    real, calls = plan_eval._episode, []
+
+    def dies_on_the_third(*args, **kwargs):
+        calls.append(args[4])
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plan_eval, "_episode", dies_on_the_third)
+    with pytest.raises(KeyboardInterrupt):
+        run_plan_eval(PlanEvalConfig(**base, out=str(tmp_path / "scratch")), progress=False)
+    assert len(kept.read_text().splitlines()) == 3  # fingerprint + two finished episodes
+    assert not (tmp_path / "scratch" / "episodes.partial.jsonl").exists()
+    shutil.rmtree(tmp_path / "scratch")  # the scratch folder is lost
+    calls.clear()
+    s = run_plan_eval(PlanEvalConfig(**base, out=str(tmp_path / "elsewhere")), progress=False)
+    assert calls == [101] and s["episodes"] == 3  # a new output folder: the log alone carries the run
+    assert [int(r["seed"]) for r in csv.DictReader((tmp_path / "elsewhere" / "episodes.csv").open())] == [99, 100, 101]
+    assert not kept.exists()  # cleared once episodes.csv is written
+
+
 def test_a_run_with_other_settings_does_not_reuse_finished_episodes(tmp_path, wall_checkpoint):
     from agents.episode_log import EpisodeLog
     from agents.plan_eval import _fingerprint

@@ -3,6 +3,7 @@ summary over seeds with pooled Wilson intervals and anchors, and the side-by-sid
 
 from __future__ import annotations
 
+import csv
 import shutil
 
 import pytest
@@ -114,6 +115,11 @@ def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs,
     monkeypatch.setattr("agents.plan_eval.run_plan_eval", lambda *a, **k: pytest.fail("planned again"))
     assert planning.run_row("wall", "strict", "cem", "tcwm", 0, args) == cem
     assert len(list((results / "planning_runs").glob("*.json"))) == 8
+    # Each row's episodes are committed beside it, and no partial log is left once the row is kept.
+    episodes = sorted((results / "planning_runs").glob("*.episodes.csv"))
+    assert len(episodes) == 8 and not list((results / "planning_runs").glob("*.partial.jsonl"))
+    per_episode = list(csv.DictReader(planning.episode_rows(f"wall-strict-cem-tcwm-s0-{cem['settings_id']}").open()))
+    assert len(per_episode) == 2 and sum(r["success"] == "True" for r in per_episode) == cem["successes"]
 
 
 def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
