@@ -98,15 +98,22 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     "env_steps_mean": mean_std((r["env_steps_mean"] for r in sel), digits=1),
                     "horizon": sel[0]["horizon"], "execute": sel[0]["execute"], "max_steps": sel[0]["max_steps"],
                     "wm_steps": _span([r["wm_steps"] for r in sel]),
-                    "max_load1": max(float(r.get("load1", float("nan"))) for r in sel),
+                    "max_load1": max_load(sel),
                     "published": value, "published_setup": setup})
     return out
+
+
+def max_load(rows: list[dict]) -> float:
+    """Highest 1-minute load average any of ``rows`` recorded, at its start or its end (a row that started
+    on a quiet machine can end on a busy one)."""
+    seen = [float(r[k]) for r in rows for k in ("load1", "load1_start", "load1_end") if r.get(k) not in (None, "")]
+    return max(seen) if seen else float("nan")
 
 
 RUN_COLUMNS = ["task", "protocol", "planner", "method", "wm_seed", "agent_seed", "budget", "perturb", "episodes",
                "successes", "success_rate", "ci95_low", "ci95_high", "time_per_plan_s", "env_steps_mean",
                "sim_feedback", "sim_checks_mean", "horizon", "execute", "max_steps", "wm_steps", "wm_budget",
-               "load1_start", "load1", "deviations", "machine", "commit", "settings"]
+               "load1_start", "load1", "load1_end", "deviations", "machine", "commit", "settings"]
 
 
 def write_tables(rows: list[dict[str, Any]]) -> None:
@@ -153,3 +160,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":  # python -m benchmarks.planning_tables: rebuild the tables from the kept rows
+    from benchmarks.common import kept_rows
+
+    write_tables(kept_rows("planning", order=order))

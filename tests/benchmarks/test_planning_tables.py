@@ -60,6 +60,13 @@ def test_summary_gives_mean_std_over_seeds_and_the_pooled_wilson_interval():
     assert summ["dinowm"]["success_over_seeds"] == "0.00 ± nan (n=1)" and summ["dinowm"]["ci95_high"] > 0
 
 
+def test_max_load_counts_the_load_at_the_end_of_a_row():
+    """A row started on a quiet machine and finished on a busy one is not reported as quiet."""
+    quiet_start = {**_row("tcwm", 0, 1, 1.0), "load1_start": 0.7, "load1": 0.7, "load1_end": 4.21}
+    assert planning_tables.summarise([quiet_start])[0]["max_load1"] == 4.21
+    assert planning_tables.max_load([{"load1": 1.5}, {"load1": "2.5", "load1_end": ""}]) == 2.5
+
+
 def test_published_anchor_only_beside_the_protocol_it_was_measured_under():
     rows = [_row("tcwm", 0, 2, 1.0), _row("tcwm", 0, 2, 1.0, protocol="strict"),
             _row("none", 0, 1, 0.0, planner="random")]
