@@ -59,6 +59,7 @@ EPISODE_SEED = 99
 
 
 SHIPPED_RUNS = Path("runs/shipped")  # where --wm-runs shipped links the package's checkpoints
+SEED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"  # rebuilds of the shipped recipes, seeds 1, 2, ...
 
 
 def settings_id(settings: dict[str, Any]) -> str:
@@ -85,26 +86,23 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
     """``--wm-runs shipped``: the package's checkpoint of ``task`` linked as ``<root>/<task>/tcwm-s0/best.safetensors``.
 
     Seed 0 is the shipped checkpoint; seed ``k > 0`` is the same recipe rebuilt with ``tcwm build-default TASK
-    --seed k`` (its own data, split and training) into ``<root>/<task>/tcwm-s<k>/``. The plan logs land next to
-    the checkpoint (as for a benchmark run), never inside the installed package.
+    --seed k`` (its own data, split and training), committed as ``benchmarks/checkpoints/<task>-s<k>.safetensors``
+    so that rows run on it can be re-run from any checkout. The plan logs land next to the links, never inside
+    the installed package.
 
     Raises:
-        FileNotFoundError: another method (only TC-WM is shipped), a seed not built yet, or no shipped checkpoint.
+        FileNotFoundError: another method (only TC-WM is shipped), or the checkpoint is not built yet.
     """
     from tcwm_gym.envs.model_source import default_checkpoint
 
-    run = Path(root) / task / f"tcwm-s{seed}"
     if model != "tcwm":
         raise FileNotFoundError(f"--wm-runs shipped holds TC-WM only, not {model}: pass --methods tcwm or a "
                                 "world-model benchmark folder")
-    if seed != 0:
-        if not (run / "best.safetensors").exists():
-            raise FileNotFoundError(f"{run / 'best.safetensors'} missing: run `tcwm build-default {task} --seed {seed} "
-                                    f"--work-dir runs/defaults-s{seed} --out {run / 'best.safetensors'}` first")
-        return run / "best.safetensors"
-    src = default_checkpoint(task)
+    src = default_checkpoint(task) if seed == 0 else seed_checkpoint(task, seed)
     if not src.exists():
-        raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}` first")
+        extra = "" if seed == 0 else f" --seed {seed} --work-dir runs/defaults-s{seed} --out {src}"
+        raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}{extra}` first")
+    run = Path(root) / task / f"tcwm-s{seed}"
     run.mkdir(parents=True, exist_ok=True)
     for ext in (".safetensors", ".json"):
         link, target = run / f"best{ext}", src.with_suffix(ext).resolve()
@@ -112,6 +110,11 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
             link.unlink(missing_ok=True)
             link.symlink_to(target)
     return run / "best.safetensors"
+
+
+def seed_checkpoint(task: str, seed: int) -> Path:
+    """Where the seed-``seed`` rebuild of ``task``'s shipped recipe is kept (committed, ~1.5 MB)."""
+    return SEED_CHECKPOINTS / f"{task}-s{seed}.safetensors"
 
 
 def episode_rows(key: str, partial: bool = False) -> Path:
@@ -327,8 +330,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
-                   help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k rebuilt by "
-                        "`tcwm build-default TASK --seed k` into runs/shipped/TASK/tcwm-sK)")
+                   help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k: "
+                        "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`)")
     p.add_argument("--time-plans", action="store_true",
                    help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
     p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")

@@ -211,11 +211,14 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     assert planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
     with pytest.raises(FileNotFoundError, match="TC-WM only"):
         planning.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
-    with pytest.raises(FileNotFoundError, match="build-default wall --seed 1"):
+    monkeypatch.setattr(planning, "SEED_CHECKPOINTS", tmp_path / "seeds")
+    with pytest.raises(FileNotFoundError, match="build-default wall --seed 1 --work-dir runs/defaults-s1 --out"):
         planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped")
+    (tmp_path / "seeds").mkdir()
+    for ext in (".safetensors", ".json"):
+        shutil.copy(src_dir / f"wall{ext}", tmp_path / "seeds" / f"wall-s1{ext}")
     rebuilt = tmp_path / "shipped" / "wall" / "tcwm-s1" / "best.safetensors"
-    rebuilt.parent.mkdir(parents=True)
-    shutil.copy(src_dir / "wall.safetensors", rebuilt)
     assert planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped") == rebuilt
+    assert rebuilt.resolve() == (tmp_path / "seeds" / "wall-s1.safetensors").resolve()
     with pytest.raises(FileNotFoundError, match="build-default pusht"):
         planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
