@@ -56,3 +56,17 @@ def test_keep_curve_copies_only_validation_rows(tmp_path, monkeypatch):
     rows = list(csv.DictReader(checkpoints.keep_curve("wall", log).open()))
     assert rows == [{"step": "20", "minutes": "0.2", "nmse_h1": "0.5", "r2_h1": "0.7", "total": "0.9"}]
     assert checkpoints.keep_curve("wall", tmp_path / "missing.csv") is None
+
+
+def test_seed_rebuilds_sit_beside_their_tasks_shipped_row(wall_checkpoint, tmp_path):
+    from benchmarks.checkpoints import seed_rows
+
+    ckpt, _ = wall_checkpoint
+    weights, head = read_checkpoint(ckpt)
+    head.pop("format", None)
+    for seed in (2, 1):
+        save_checkpoint(tmp_path / f"wall-s{seed}.safetensors", weights, {**head, "recipe": {"seed": seed}})
+    shipped = [{**row_of(ckpt), "seed": 0}, {**row_of(ckpt), "task": "pusht", "seed": 0}]
+    rows = seed_rows(shipped, tmp_path)
+    assert [(r["task"], r["seed"]) for r in rows] == [("wall", 0), ("wall", 1), ("wall", 2)]  # pusht: no rebuild
+    assert seed_rows(shipped, tmp_path / "none") == []
