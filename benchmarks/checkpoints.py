@@ -23,7 +23,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, write_results
+from benchmarks.common import RESULTS, SEED_CHECKPOINTS, write_results
 from tcwm_gym.atomic import atomic_path
 
 TARGETS: dict[str, tuple[float, float, float, float]] = {
@@ -122,7 +122,7 @@ def main() -> None:
 
 def seed_rows(shipped: list[dict[str, Any]], folder: Path | None = None) -> list[dict[str, Any]]:
     """Rows of the seed rebuilds in ``benchmarks/checkpoints/`` beside their task's shipped (seed 0) row."""
-    folder = folder or Path(__file__).resolve().parent / "checkpoints"
+    folder = folder or SEED_CHECKPOINTS
     rebuilt = [row_of(p) for p in sorted(folder.glob("*-s*.safetensors"))]
     tasks = {r["task"] for r in rebuilt}
     return sorted([r for r in shipped if r["task"] in tasks] + rebuilt, key=lambda r: (r["task"], r["seed"] or 0))

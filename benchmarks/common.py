@@ -14,8 +14,10 @@ from tcwm_gym.provenance import git_commit as commit, load_average, machine
 from benchmarks.quiet import QuietGuard, add_quiet_args, loaded_note
 
 RESULTS = Path(__file__).resolve().parent / "results"
+SEED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+"""Seed rebuilds of the shipped recipes (``<task>-s<k>.safetensors``, committed; see its README)."""
 
-__all__ = ["RESULTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows",
+__all__ = ["RESULTS", "SEED_CHECKPOINTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows",
            "group_rows", "mean_std", "rank", "QuietGuard", "add_quiet_args"]
 
 

@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import common
-from benchmarks.common import QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
+from benchmarks.common import SEED_CHECKPOINTS, QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
 
 SCHEMA = 2
 """Version of the kept rows: 1 was raw-unit CEM sampling with one random seed for all model seeds."""
@@ -59,7 +59,6 @@ EPISODE_SEED = 99
 
 
 SHIPPED_RUNS = Path("runs/shipped")  # where --wm-runs shipped links the package's checkpoints
-SEED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"  # rebuilds of the shipped recipes, seeds 1, 2, ...
 
 
 def settings_id(settings: dict[str, Any]) -> str:
