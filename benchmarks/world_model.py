@@ -51,6 +51,16 @@ def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
     return prepare_default_data(task, data_dir, seed)
 
 
+def row_key(task: str, variant: str, seed: int, steps: int) -> str:
+    """The kept-row key of one grid cell."""
+    return f"{task}-{variant}-s{seed}-n{steps}"
+
+
+def pending(task: str, variants: list[str], seeds: list[int], steps: int) -> list[tuple[str, int]]:
+    """The (variant, seed) cells of ``task`` with no kept row at ``steps``."""
+    return [(v, s) for s in seeds for v in variants if kept_row("world_model", row_key(task, v, s, steps)) is None]
+
+
 def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict:
     """Train + evaluate one model; reuses a finished run's metrics."""
     from tcwm_gym.evaluation.evaluate import evaluate
@@ -60,8 +70,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     done = out / "bench.json"
     # Finished rows are also kept (small JSON) under results/, so a later run on another
     # machine continues the grid instead of recomputing it.
-    key = f"{task}-{variant}-s{seed}-n{args.steps}"
-    if (row := kept_row("world_model", key)) is not None:
+    if (row := kept_row("world_model", row_key(task, variant, seed, args.steps))) is not None:
         return row
     if done.exists():
         return json.loads(done.read_text())
@@ -97,7 +106,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                **{**stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
                           threads=1), **timing})  # the guard's load columns (start and end of training) win
     done.write_text(json.dumps(row))
-    keep_row("world_model", key, row)
+    keep_row("world_model", row_key(task, variant, seed, args.steps), row)
     return row
 
 
@@ -157,10 +166,12 @@ def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     work = Path(args.work_dir)
-    for task in args.tasks:  # data first, so a concurrent `tcwm build-default` finds it ready
-        prepare(task, Path(args.data_dir))
+    # Only tasks with a row left to run need their dataset, and each is prepared when its turn
+    # comes: collecting and embedding one is tens of minutes, which should not delay the rows
+    # of a task whose data is already there.
+    todo = [t for t in args.tasks if pending(t, args.variants, args.seeds, args.steps)]
     rows: list[dict] = []
-    for task in args.tasks:
+    for task in todo:
         data, cache = prepare(task, Path(args.data_dir))
         for seed in args.seeds:
             for v in args.variants:

@@ -1,0 +1,27 @@
+"""benchmarks.world_model: which grid cells are left to run (so finished tasks need no dataset)."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmarks import common, world_model
+
+
+@pytest.fixture
+def results(tmp_path, monkeypatch):
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    return tmp_path
+
+
+def test_pending_lists_only_cells_without_a_kept_row(results):
+    common.keep_row("world_model", world_model.row_key("wall", "tcwm", 0, 3000), {"task": "wall"})
+    left = world_model.pending("wall", ["tcwm", "dinowm"], [0, 1], 3000)
+    assert left == [("dinowm", 0), ("tcwm", 1), ("dinowm", 1)]
+    # A row kept at another budget does not count for this one.
+    assert ("tcwm", 0) in world_model.pending("wall", ["tcwm"], [0], 500)
+
+
+def test_a_task_with_every_row_kept_has_nothing_pending(results):
+    for seed in (0, 1):
+        common.keep_row("world_model", world_model.row_key("reacher", "tcwm", seed, 3000), {"task": "reacher"})
+    assert world_model.pending("reacher", ["tcwm"], [0, 1], 3000) == []
