@@ -204,8 +204,12 @@ class LDPAgent:
         return out
 
     @classmethod
-    def load(cls, path: str | Path, wm: Any, seed: int = 0, device: str | None = None) -> "LDPAgent":
+    def load(cls, path: str | Path, wm: Any, seed: int = 0, device: str | None = None,
+             execute: int | None = None) -> "LDPAgent":
         """Load an agent saved by :func:`train_ldp` / :meth:`save` (a directory) for world model ``wm``.
+
+        ``execute`` overrides the trained H_a: the weights do not depend on it (training sees whole
+        windows), so how much of each plan runs before replanning is an evaluation choice.
 
         Raises:
             CheckpointError: missing files, or an LDP trained on another world model's latents.
@@ -214,7 +218,8 @@ class LDPAgent:
         if not (path / CONFIG).is_file() or not (path / WEIGHTS).is_file():
             raise CheckpointError(f"{path} holds no {CONFIG} + {WEIGHTS}; train one with train_ldp / `tcwm ldp`")
         meta = json.loads((path / CONFIG).read_text())
-        cfg_dict = dict(meta["config"], **({"device": device} if device else {}))
+        cfg_dict = dict(meta["config"], **({"device": device} if device else {}),
+                        **({"execute": int(execute)} if execute is not None else {}))
         cfg = LDPConfig(**cfg_dict)
         width = int(wm.frameskip) * int(wm.action_dim)
         if (meta["action_width"], meta["frameskip"], meta["latent_dim"]) != (width, wm.frameskip, int(wm.latent_dim)):

@@ -90,7 +90,7 @@ class PlanEvalConfig:
     iterations: int | None = None
     """CEM iterations per plan; None: 10 (dinowm on Push-T: 30)."""
     execute: int | None = None
-    """Model steps executed before replanning; None: strict 5, dinowm the whole plan."""
+    """Model steps executed before replanning; None: strict 5, dinowm the whole plan, LDP its trained H_a."""
     alpha_proprio: float | None = None
     """Weight of the proprio term of the CEM cost; None: 0 (dinowm on Wall and Push-T: 1)."""
     max_replans: int | None = None
@@ -144,7 +144,7 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
         return cem if cfg.planner == "cem" else _waypoint_agent(cfg, wm, cem)
     from agents.ldp import LDPAgent
 
-    return LDPAgent.load(cfg.ldp, wm)
+    return LDPAgent.load(cfg.ldp, wm, execute=cfg.execute)
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:

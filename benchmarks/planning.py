@@ -161,16 +161,23 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool) -> dict[s
 
 
 def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
-    """Train (or reuse) the LDP planner + IDM on the world model's own training data and latents."""
+    """Train (or reuse) the LDP planner + IDM on the world model's own training data and latents.
+
+    H_a (``execute``) is left out: the weights do not depend on it, and the row passes it at
+    evaluation, so rows that differ only in H_a share one trained planner.
+    """
     from agents.ldp import LDPConfig, train_ldp
     from tcwm_gym.world_model import load_world_model
 
+    settings = {k: v for k, v in settings.items() if k != "execute"}
     # Named by the settings and the model, so a retrained model never reuses a stale planner.
     out = ckpt.parent / f"ldp-{settings_id(settings)}-{wm_id}"
     if not (out / "ldp.pt").exists():
         wm = load_world_model(ckpt, load_encoder=False)
         train = wm.header["train"]
-        train_ldp(wm, train["dataset"], train.get("cache"), LDPConfig(**settings), out=out, progress=False)
+        # The saved H_a is only the planner's default for `tcwm plan` (the rows pass theirs).
+        cfg = LDPConfig(**settings, execute=min(LDPConfig.execute, settings["horizon"]))
+        train_ldp(wm, train["dataset"], train.get("cache"), cfg, out=out, progress=False)
     return out
 
 
@@ -202,6 +209,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
     st = summary["settings"]
     if ldp is not None:
         own = {k: v for k, v in ldp.items() if k not in ("planner_loss", "idm_loss")}
+        if summary["config"].get("execute") is not None:  # H_a as evaluated (the trained one is a default)
+            own["execute"] = summary["config"]["execute"]
     elif planner == "random":
         own = {"execute": st["execute"]}
     else:
@@ -231,8 +240,9 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     ldp_dir = None
     if planner.startswith("ldp"):
         ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp"), ident["wm_id"])
-    # Random actions on an LDP task take the LDP agent's H_a per "plan", so both run the same budget.
-    execute = want["ldp"]["execute"] if planner == "random" and "ldp" in want else want.get("execute")
+    # LDP runs H_a model steps per plan; random actions on an LDP task take the same H_a per "plan",
+    # so both run the same budget.
+    execute = want["ldp"]["execute"] if "ldp" in want else want.get("execute")
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if ldp_dir else planner, protocol=protocol,
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),

@@ -119,6 +119,19 @@ def test_loaded_agent_acts_in_the_action_box(setup):
         agent.act(z0)
 
 
+def test_execute_is_chosen_at_load_time_without_changing_the_plan(setup):
+    root, _, _, wm, _ = setup
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    trained = LDPAgent.load(root / "ldp", wm, seed=3)
+    short = LDPAgent.load(root / "ldp", wm, seed=3, execute=1)
+    assert short.config.execute == 1 and trained.config.execute == TINY.execute
+    assert short.act(z0, zg).shape == (1, wm.frameskip * wm.action_dim)
+    trained.reset(3), short.reset(3)
+    np.testing.assert_array_equal(short.plan_latents(z0, zg), trained.plan_latents(z0, zg))  # same weights, noise
+    with pytest.raises(ValueError, match="execute"):
+        LDPAgent.load(root / "ldp", wm, execute=TINY.horizon + 1)
+
+
 def test_save_load_round_trip_gives_identical_actions(setup, tmp_path):
     _, _, _, wm, _ = setup
     torch.manual_seed(4)

@@ -141,6 +141,14 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert curve.read_text().splitlines()[-1].startswith("5,")  # the planner's loss curve, kept with the rows
     rand = planning.run_row("wall", "strict", "random", "none", 0, args)
     assert rand["execute"] == 2 and rand["settings_id"] == r["settings_id"]  # same budget as LDP's
+    # Another H_a is another row, evaluated with the planner already trained (H_a is not in its weights).
+    ldp_dirs = sorted(p.name for p in (wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    args1 = planning.parser().parse_args([*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs),
+                                          "--ldp-steps", "5", "--ldp-horizon", "3", "--ldp-execute", "1",
+                                          "--ldp-diffusion-steps", "4", "--max-steps", "6"])
+    r1 = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args1)
+    assert r1["execute"] == 1 and r1["settings_id"] != r["settings_id"]
+    assert sorted(p.name for p in (wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == ldp_dirs
 
 
 def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
