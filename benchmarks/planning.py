@@ -296,7 +296,7 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     out = []
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
-            ["ldp", "ldp-nogoal"][: 2 if args.ldp_nogoal else 1]
+            [p for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on]
         for task in tasks:
             for protocol in args.protocol:
                 for seed in args.seeds:
@@ -333,6 +333,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
+    p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",
+                   help="skip the goal-conditioned LDP run")
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")
     p.add_argument("--wp-lookahead", type=int, default=8, help="waypoint: path hops to the subgoal")
