@@ -100,6 +100,7 @@ def test_keys_separate_protocols_and_settings_and_every_planner_of_a_task_shares
     ldp = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0"]))
     assert {c[2] for c in ldp} == {"ldp", "ldp-nogoal", "random"}  # no oracle without a goal-state distance
     only = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0",
+                                                        "--protocol", "strict", "--methods", "tcwm",
                                                         "--no-ldp-goal"]))
     assert [c[2] for c in only] == ["ldp-nogoal", "random"]
 
