@@ -70,7 +70,8 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     done = out / "bench.json"
     # Finished rows are also kept (small JSON) under results/, so a later run on another
     # machine continues the grid instead of recomputing it.
-    if (row := kept_row("world_model", row_key(task, variant, seed, args.steps))) is not None:
+    key = row_key(task, variant, seed, args.steps)
+    if (row := kept_row("world_model", key)) is not None:
         return row
     if done.exists():
         return json.loads(done.read_text())
@@ -106,7 +107,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
                **{**stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
                           threads=1), **timing})  # the guard's load columns (start and end of training) win
     done.write_text(json.dumps(row))
-    keep_row("world_model", row_key(task, variant, seed, args.steps), row)
+    keep_row("world_model", key, row)
     return row
 
 
