@@ -181,13 +181,16 @@ class LatentPlanner(nn.Module):
         horizon: planned latents ``H_p``.
         goal_conditioned: also condition on the goal latent.
         hidden, depth: size of the residual MLP.
+        cond_dim: width of one conditioning latent (``z_now``, ``z_goal``) when it is not the
+            planned latent itself (e.g. every patch of the current frame); ``None``: ``latent_dim``.
     """
 
     def __init__(self, latent_dim: int, horizon: int, goal_conditioned: bool = True, hidden: int = 512,
-                 depth: int = 3) -> None:
+                 depth: int = 3, cond_dim: int | None = None) -> None:
         super().__init__()
         self.latent_dim, self.horizon, self.goal_conditioned = int(latent_dim), int(horizon), bool(goal_conditioned)
-        cond = latent_dim * (2 if goal_conditioned else 1)
+        self.cond_dim = int(latent_dim if cond_dim is None else cond_dim)
+        cond = self.cond_dim * (2 if goal_conditioned else 1)
         self.net = EpsMLP(self.horizon * self.latent_dim, cond, hidden, depth)
 
     def forward(self, x: Tensor, t: Tensor, z_now: Tensor, z_goal: Tensor | None = None) -> Tensor:

@@ -13,6 +13,12 @@ of ``wm.task_dims``) is smaller still, but it is aligned with proprio, that is t
 so the object state that manipulation needs lives mostly in z^c. Pooled z keeps both.
 Latents are standardised per dim with statistics from the training frames.
 
+Conditioning: by default the planner is conditioned on the planned latent of the current
+frame (and the goal). Pooling over patches blurs *where* the object is (on Lift a linear probe
+reads the cube's x/y from the pooled latent with R^2 0.83 / 0.89, from all patches with
+0.97 / 0.98), so ``condition="patches"`` conditions the planner on every patch of the current
+(and goal) latent instead, flattened, while it still plans pooled latents for the IDM.
+
 Example:
     >>> metrics = train_ldp(wm, "data/lift.h5", None, LDPConfig(), "runs/lift-ldp")   # doctest: +SKIP
     >>> agent = LDPAgent.load("runs/lift-ldp", wm)                                     # doctest: +SKIP
@@ -67,6 +73,8 @@ class LDPConfig:
     """Condition the planner on a goal latent (the episode's final frame, or a later frame with goal='future')."""
     goal: Literal["final", "future"] = "final"
     """Training goal of a window: the episode's final latent, or a uniformly drawn latent after the window."""
+    condition: Literal["plan", "patches"] = "plan"
+    """Planner conditioning: the planned latent of the current frame, or all its patches flattened (N * d_z)."""
     planner_hidden: int = 512
     """Width of the planner's residual MLP."""
     planner_depth: int = 3
@@ -97,6 +105,8 @@ class LDPConfig:
                 raise ValueError(f"LDPConfig.{name}={getattr(self, name)} must be >= 1")
         if self.latent_clip <= 0:
             raise ValueError(f"LDPConfig.latent_clip={self.latent_clip} must be > 0")
+        if self.condition not in ("plan", "patches"):
+            raise ValueError(f"LDPConfig.condition={self.condition!r}; use 'plan' or 'patches'")
         if self.execute > self.horizon:
             raise ValueError(f"LDPConfig.execute={self.execute} exceeds horizon={self.horizon}; lower --execute")
 
@@ -124,11 +134,14 @@ class LDPAgent:
         latent_norm: standardisation of the planning latents.
         dims: indices of the pooled latent used for planning.
         seed: seed of the sampling noise.
+        cond_norm: standardisation of the flattened patch latents (``condition="patches"``).
     """
 
     def __init__(self, wm: Any, planner: LatentPlanner, idm: InverseDynamics, config: LDPConfig,
-                 latent_norm: Normalizer, dims: np.ndarray, seed: int = 0) -> None:
-        self.wm, self.config = wm, config
+                 latent_norm: Normalizer, dims: np.ndarray, seed: int = 0, cond_norm: Normalizer | None = None) -> None:
+        if config.condition == "patches" and cond_norm is None:
+            raise ValueError("condition='patches' needs the patch standardisation (cond_norm)")
+        self.wm, self.config, self.cond_norm = wm, config, cond_norm
         self.device = torch.device(config.device)
         self.planner, self.idm = planner.to(self.device).eval(), idm.to(self.device).eval()
         self.latent_norm, self.dims = latent_norm, np.asarray(dims, dtype=np.int64)
@@ -150,16 +163,24 @@ class LDPAgent:
         f = z.mean(dim=-2)[..., torch.as_tensor(self.dims, device=self.device)]
         return self.latent_norm(f)
 
+    def condition(self, z: Any) -> Tensor:
+        """The planner's conditioning of per-patch latents ``(..., N, d)``: :meth:`features`, or
+        every patch flattened and standardised (``condition="patches"``)."""
+        if self.config.condition == "plan":
+            return self.features(z)
+        z = torch.as_tensor(z, dtype=torch.float32, device=self.device)
+        return self.cond_norm(z.flatten(-2))
+
     # -- sampling -----------------------------------------------------------------
     @torch.no_grad()
     def plan_latents(self, z_now: Any, z_goal: Any = None) -> Tensor:
         """Sampled future planning latents ``(H_p, d')`` (normalised), denoised from ``N(0, I)``."""
-        c_now = self.features(as_single(z_now))[None]
+        c_now = self.condition(as_single(z_now))[None]
         c_goal = None
         if self.config.goal_conditioned:
             if z_goal is None:
                 raise ValueError("this LDP agent is goal-conditioned: pass z_goal")
-            c_goal = self.features(as_single(z_goal))[None]
+            c_goal = self.condition(as_single(z_goal))[None]
         shape = (1, self.config.horizon, len(self.dims))
         plan = self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
                                     clip=self.config.latent_clip, device=self.device)
@@ -195,6 +216,8 @@ class LDPAgent:
         state = {"planner": self.planner.state_dict(), "idm": self.idm.state_dict(),
                  "latent_mean": torch.from_numpy(self.latent_norm.mean),
                  "latent_std": torch.from_numpy(self.latent_norm.std)}
+        if self.cond_norm is not None:
+            state.update(cond_mean=torch.from_numpy(self.cond_norm.mean), cond_std=torch.from_numpy(self.cond_norm.std))
         meta = {"config": dataclasses.asdict(self.config), "dims": self.dims.tolist(),
                 "action_width": self.idm.action_width, "task": self.wm.task, "method": self.wm.method,
                 "frameskip": self.wm.frameskip, "latent_dim": int(self.wm.latent_dim)}
@@ -230,12 +253,19 @@ class LDPAgent:
             )
         state = torch.load(path / WEIGHTS, map_location="cpu", weights_only=True)
         dims = np.asarray(meta["dims"], dtype=np.int64)
-        planner = LatentPlanner(len(dims), cfg.horizon, cfg.goal_conditioned, cfg.planner_hidden, cfg.planner_depth)
+        cond_norm = None
+        if cfg.condition == "patches":
+            if "cond_mean" not in state:
+                raise CheckpointError(f"{path}/{WEIGHTS} lacks the patch statistics its condition='patches' needs; "
+                                      "retrain it")
+            cond_norm = Normalizer(state["cond_mean"].numpy(), state["cond_std"].numpy())
+        planner = LatentPlanner(len(dims), cfg.horizon, cfg.goal_conditioned, cfg.planner_hidden, cfg.planner_depth,
+                                cond_dim=None if cond_norm is None else len(cond_norm.mean))
         idm = InverseDynamics(len(dims), width, cfg.idm_hidden, cfg.idm_depth)
         planner.load_state_dict(state["planner"])
         idm.load_state_dict(state["idm"])
         norm = Normalizer(state["latent_mean"].numpy(), state["latent_std"].numpy())
-        return cls(wm, planner, idm, cfg, norm, dims, seed=seed)
+        return cls(wm, planner, idm, cfg, norm, dims, seed=seed, cond_norm=cond_norm)
 
 
 def loss_curve(hist: dict[str, list[float]], every: int = 0) -> list[dict[str, float]]:
@@ -289,19 +319,21 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
 
     dims = _latent_dims(wm, config.latent)
     dev = torch.device(config.device)
-    data: LDPData = build_ldp_data(wm, dataset, cache, dims, config.horizon, config.idm_all_episodes)
+    data: LDPData = build_ldp_data(wm, dataset, cache, dims, config.horizon, config.idm_all_episodes,
+                                   condition=config.condition)
     torch.manual_seed(config.seed)
     gen = np.random.default_rng(config.seed)
     d = len(dims)
+    z = torch.from_numpy(data.latents).to(dev)
+    c = z if data.cond is None else torch.from_numpy(data.cond).to(dev)  # conditioning rows
     planner = LatentPlanner(d, config.horizon, config.goal_conditioned, config.planner_hidden,
-                            config.planner_depth).to(dev)
+                            config.planner_depth, cond_dim=c.shape[1]).to(dev)
     idm = InverseDynamics(d, data.actions.shape[1], config.idm_hidden, config.idm_depth).to(dev)
     sched = DDPMSchedule(config.diffusion_steps, config.schedule, device=dev)
     params = list(planner.parameters()) + list(idm.parameters())
     opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     lr_at = lambda s: 0.5 * (1 + np.cos(np.pi * s / config.steps))  # noqa: E731
     sch = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
-    z = torch.from_numpy(data.latents).to(dev)
     acts = torch.from_numpy(data.actions).to(dev)
     hist: dict[str, list[float]] = {"planner": [], "idm": []}
     t0 = time.perf_counter()
@@ -312,10 +344,10 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
         goal = None
         if config.goal_conditioned:
             gi = data.end_idx[w] if config.goal == "final" else gen.integers(data.lo_idx[w], data.end_idx[w] + 1)
-            goal = z[gi]
+            goal = c[gi]
         noise = torch.randn_like(x0)
         t = sched.sample_timesteps(bs, device=dev)
-        loss_p = torch.nn.functional.mse_loss(planner(sched.q_sample(x0, t, noise), t, z[data.now_idx[w]], goal), noise)
+        loss_p = torch.nn.functional.mse_loss(planner(sched.q_sample(x0, t, noise), t, c[data.now_idx[w]], goal), noise)
         p = gen.integers(0, len(data.pair_idx), bs)
         a0 = acts[p]
         noise_a = torch.randn_like(a0)
@@ -340,7 +372,7 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
              metrics["planner_loss_first"], metrics["planner_loss"], metrics["idm_loss_first"],
              metrics["idm_loss"], metrics["time_s"])
     if out is not None:
-        agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed)
+        agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed, cond_norm=data.cond_norm)
         agent.save(out)
         write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2))
         write_loss_curve(hist, Path(out))

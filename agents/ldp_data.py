@@ -6,6 +6,10 @@ the model's frameskip grid: a planner sample is ``z_t`` and its targets
 ``z_{t + fs}, ..., z_{t + fs * H_p}``; steps past the episode end repeat the last grid frame
 (Diffusion Policy's end padding: "stay where the demo ended"). An IDM sample is the pair
 ``(z_t, z_{t + fs})`` with the ``fs`` env actions taken in between, concatenated.
+
+With ``condition="patches"`` the planner's conditioning rows (``cond``) are every patch of
+the frame's latent, flattened (``N * d_z``) and standardised on their own, so where things are
+in the image survives; the planned and IDM latents stay the pooled ones.
 """
 
 from __future__ import annotations
@@ -49,6 +53,10 @@ class LDPData:
     """Env actions of each pair, frameskip-concatenated, float32 ``(M2, fs * A)``."""
     summary: dict[str, Any] = field(default_factory=dict)
     """Counts and the success-filter decision, for the metrics."""
+    cond: np.ndarray | None = None
+    """Normalised conditioning rows of the same frames ``(F, N * d_z)`` (``None``: ``latents``)."""
+    cond_norm: Normalizer | None = None
+    """Standardisation of ``cond``, fitted on the planner episodes."""
 
 
 def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
@@ -71,13 +79,19 @@ def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
 
 
 def encode_episode(wm: Any, tokens: np.ndarray, proprio: np.ndarray, dims: np.ndarray,
-                   chunk: int = 256) -> np.ndarray:
-    """Pooled planning latents ``(T, d)`` of one episode's cached tokens ``(T, N, D)``."""
-    out = []
+                   chunk: int = 256, patches: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Pooled planning latents ``(T, d)`` of one episode's cached tokens ``(T, N, D)``.
+
+    With ``patches=True`` also the flattened per-patch latents ``(T, N * d_z)``, as a pair.
+    """
+    out, flat = [], []
     for s in range(0, len(tokens), chunk):
         z = wm.encode_tokens(torch.from_numpy(tokens[s : s + chunk]), proprio[s : s + chunk])
         out.append(z.mean(dim=-2)[:, torch.as_tensor(dims)].cpu().numpy())
-    return np.concatenate(out).astype(np.float32)
+        if patches:
+            flat.append(z.flatten(1).cpu().numpy())
+    pooled = np.concatenate(out).astype(np.float32)
+    return (pooled, np.concatenate(flat).astype(np.float32)) if patches else pooled
 
 
 def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingCache, bool]:
@@ -94,19 +108,26 @@ def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingC
 
 
 def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon: int,
-                   idm_all_episodes: bool = False) -> LDPData:
-    """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``."""
+                   idm_all_episodes: bool = False, condition: str = "plan") -> LDPData:
+    """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``.
+
+    ``condition="patches"`` also builds the per-patch conditioning rows (``cond``).
+    """
+    if condition not in ("plan", "patches"):
+        raise ValueError(f"condition={condition!r}; use 'plan' or 'patches'")
+    patches = condition == "patches"
     ds, ec, owned = _open(dataset, cache, wm)
     try:
         plan_eps, filtered = select_episodes(ds)
         idm_eps = np.arange(len(ds)) if idm_all_episodes else plan_eps
         used = np.union1d(plan_eps, idm_eps)
         fs = int(wm.frameskip)
-        lat, acts, start = {}, {}, {}
+        lat, flat, acts, start = {}, {}, {}, {}
         offset = 0
         for i in used:
             ep = ds.episode(int(i), keys=("proprio", "actions"))
-            lat[i] = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"], dims)
+            enc = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"], dims, patches=patches)
+            lat[i], flat[i] = enc if patches else (enc, None)
             acts[i], start[i] = ep["actions"].astype(np.float32), offset
             offset += len(lat[i])
     finally:
@@ -134,10 +155,18 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
         raise ValueError(f"no episode of {ds.path} is longer than frameskip={fs} steps; collect longer episodes")
     raw = np.concatenate([lat[i] for i in used])
     norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps]))
+    cond, cond_norm = None, None
+    if patches:
+        fit = Normalizer.fit(np.concatenate([flat[i] for i in plan_eps]))
+        # Background patches barely change; unit-scaling them would turn encoder noise into
+        # features as large as the arm's, so no dim is scaled up beyond the median dim.
+        cond_norm = Normalizer(fit.mean, np.maximum(fit.std, np.median(fit.std)).astype(np.float32))
+        cond = np.asarray(cond_norm(np.concatenate([flat[i] for i in used])), np.float32)
     summary = {"episodes": int(len(plan_eps)), "episodes_total": int(len(ds)), "idm_episodes": int(len(idm_eps)),
                "success_filter": filtered, "planner_windows": len(now), "idm_pairs": len(pairs)}
     return LDPData(latents=np.asarray(norm(raw), np.float32), latent_norm=norm,
                    now_idx=np.asarray(now, np.int64), plan_idx=np.asarray(plan, np.int64).reshape(-1, horizon),
                    lo_idx=np.asarray(lo, np.int64), end_idx=np.asarray(end, np.int64),
                    pair_idx=np.asarray(pairs, np.int64).reshape(-1, 2),
-                   actions=np.asarray(pair_acts, np.float32).reshape(len(pairs), -1), summary=summary)
+                   actions=np.asarray(pair_acts, np.float32).reshape(len(pairs), -1), summary=summary,
+                   cond=cond, cond_norm=cond_norm)

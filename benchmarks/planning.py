@@ -139,8 +139,11 @@ def model_identity(ckpt: Path) -> dict[str, Any]:
 
 def ldp_settings(args: argparse.Namespace, goal: bool) -> dict[str, Any]:
     """The LDP options of this run (``LDPConfig`` field names)."""
-    return {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
-            "steps": args.ldp_steps, "goal_conditioned": goal}
+    out = {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
+           "steps": args.ldp_steps, "goal_conditioned": goal}
+    if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
+        out["condition"] = args.ldp_condition
+    return out
 
 
 def requested(args: argparse.Namespace, protocol: str, ldp_task: bool) -> dict[str, Any]:
@@ -197,7 +200,8 @@ def _ldp_used(ldp_dir: Path) -> dict[str, Any]:
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     return {"horizon": cfg["horizon"], "execute": cfg["execute"], "diffusion_steps": cfg["diffusion_steps"],
             "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
-            "demos": metrics.get("episodes", "?"), "planner_loss": metrics.get("planner_loss", float("nan")),
+            "demos": metrics.get("episodes", "?"), "condition": cfg.get("condition", "plan"),
+            "planner_loss": metrics.get("planner_loss", float("nan")),
             "idm_loss": metrics.get("idm_loss", float("nan"))}
 
 
@@ -286,7 +290,8 @@ def budget_label(want: dict[str, Any]) -> str:
         f"-{want['perturb']}" if "perturb" in want else "")
     if "ldp" in want:
         ldp = want["ldp"]
-        return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}-{tail}"
+        cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
+        return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
     reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
 
@@ -331,6 +336,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-horizon", type=int, default=ldp.horizon, help="LDP planned latents H_p")
     p.add_argument("--ldp-execute", type=int, default=ldp.execute, help="LDP executed steps H_a")
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
+    p.add_argument("--ldp-condition", default=ldp.condition, choices=["plan", "patches"],
+                   help="LDP planner conditioning: the planned latent, or every patch of the current frame")
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",

@@ -175,3 +175,51 @@ def test_future_goals_and_task_latents_train_without_saving(setup):
     m = train_ldp(wm, path, cache, cfg, out=None, progress=False)
     assert m["latent_dim"] == len(wm.task_dims) > 0 and "out" not in m
     assert np.isfinite([m["planner_loss"], m["idm_loss"]]).all()
+
+
+def test_patch_conditioning_data_keeps_every_patch_and_floors_the_scale(setup):
+    _, path, cache, wm, _ = setup
+    plan = build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=4)
+    data = build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=4, condition="patches")
+    assert plan.cond is None and plan.cond_norm is None
+    assert data.cond.shape == (len(data.latents), wm.num_tokens * wm.latent_dim)
+    np.testing.assert_array_equal(data.latents, plan.latents)  # the planned latents are unchanged
+    std = data.cond_norm.std
+    # No dim is scaled up beyond the median dim: the lower half all share the floor.
+    assert np.isclose(std, std.min()).mean() >= 0.5 and std.max() > std.min()
+    # The conditioning rows are the flattened per-patch latents of the same frames.
+    ds = OfflineDataset(path)
+    with EmbeddingCache(cache, ds) as ec:
+        ep = ds.episode(0, keys=("proprio",))
+        z = wm.encode_tokens(torch.from_numpy(ec.tokens(ds.names[0])), ep["proprio"]).flatten(1).numpy()
+    ds.close()
+    np.testing.assert_allclose(data.cond[: len(z)], data.cond_norm(z), atol=1e-5)
+    with pytest.raises(ValueError, match="'plan' or 'patches'"):
+        build_ldp_data(wm, path, cache, np.arange(wm.latent_dim), horizon=4, condition="pixels")
+
+
+def test_patch_conditioned_agent_trains_saves_and_sees_where_things_are(setup, tmp_path):
+    _, path, cache, wm, _ = setup
+    cfg = dataclasses.replace(TINY, condition="patches", steps=20)
+    m = train_ldp(wm, path, cache, cfg, out=tmp_path / "p", progress=False)
+    assert np.isfinite([m["planner_loss"], m["idm_loss"]]).all()
+    agent = LDPAgent.load(tmp_path / "p", wm, seed=1)
+    assert agent.planner.cond_dim == wm.num_tokens * wm.latent_dim
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    assert agent.condition(z0).shape == (wm.num_tokens * wm.latent_dim,)
+    # Swapping two patches leaves the pooled latent as it was but changes the conditioning.
+    swapped = z0[[1, 0, *range(2, len(z0))]]
+    np.testing.assert_allclose(agent.features(swapped), agent.features(z0), atol=1e-6)
+    assert not torch.allclose(agent.condition(swapped), agent.condition(z0))
+    chunk = agent.act(z0, zg)
+    assert chunk.shape == (TINY.execute, wm.frameskip * wm.action_dim) and np.abs(chunk).max() <= 1.0
+    again = LDPAgent.load(tmp_path / "p", wm, seed=1)
+    agent.reset(1)
+    np.testing.assert_array_equal(again.act(z0, zg), agent.act(z0, zg))
+    state = torch.load(tmp_path / "p" / "ldp.pt", weights_only=True)
+    del state["cond_mean"]
+    torch.save(state, tmp_path / "p" / "ldp.pt")
+    with pytest.raises(CheckpointError, match="patch statistics"):
+        LDPAgent.load(tmp_path / "p", wm)
+    with pytest.raises(ValueError, match="condition"):
+        LDPConfig(condition="pixels")

@@ -141,6 +141,7 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert (r["horizon"], r["execute"]) == (3, 2) and r["planner"] == "ldp-nogoal"
     assert "diffusion_steps=4" in r["settings"] and "train_steps=5" in r["settings"]
     assert "goal_image=False" in r["settings"] and "samples" not in r["settings"]
+    assert "condition=plan" in r["settings"] and "-c" not in r["budget"]
     curve = results / "ldp_curves" / f"wall-strict-ldp-nogoal-tcwm-s0-{r['settings_id']}_loss.csv"
     assert curve.read_text().splitlines()[-1].startswith("5,")  # the planner's loss curve, kept with the rows
     rand = planning.run_row("wall", "strict", "random", "none", 0, args)
@@ -153,6 +154,15 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     r1 = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args1)
     assert r1["execute"] == 1 and r1["settings_id"] != r["settings_id"]
     assert sorted(p.name for p in (wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == ldp_dirs
+    # Patch conditioning trains its own planner and is its own row; the default rows keep their ids.
+    args2 = planning.parser().parse_args([*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs),
+                                          "--ldp-steps", "5", "--ldp-horizon", "3", "--ldp-execute", "2",
+                                          "--ldp-diffusion-steps", "4", "--max-steps", "6", "--ldp-condition",
+                                          "patches"])
+    r2 = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args2)
+    assert "condition=patches" in r2["settings"] and "-cpatches-" in r2["budget"]
+    assert r2["settings_id"] not in (r["settings_id"], r1["settings_id"])
+    assert len(list((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))) == len(ldp_dirs) + 1
 
 
 def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
