@@ -41,6 +41,7 @@ from tqdm.auto import tqdm
 
 from agents.common import stream_seed, wilson_interval
 from agents.episode_log import EpisodeLog
+from agents.episode_stats import ReachStats
 from agents.protocols import DatasetSegments, ProtocolSettings, SimulatorCheck, held_out_episodes, resolve_protocol
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
@@ -192,6 +193,7 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
     frames = [env.task.render()] if keep_frames else []
     goal_frame = env.goal_frame if keep_frames else None
     at_start = bool(info["is_success"])
+    stats = ReachStats.for_task(env.task)
     # DINO-WM tests success only after executing a plan, so a start already at the goal still plans.
     success = at_start and not st.success_at_plan_end
     steps, plans, t_plan, ended = 0, 0, 0.0, False
@@ -203,6 +205,8 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
         for a in actions:
             obs, _, term, trunc, info = env.step(a)
             steps += 1
+            if stats is not None:
+                stats.update(env.task)
             success = bool(info["is_success"]) and not st.success_at_plan_end
             ended = bool(term or trunc)
             if success or ended:
@@ -214,7 +218,7 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
     return {"seed": seed, "success": bool(success), "success_at_start": at_start, "env_steps": steps, "plans": plans,
             "sim_checks": 0 if check is None else check.calls,
             "final_latent_distance": float(info["latent_distance"]), "time_per_plan_s": t_plan / max(1, plans),
-            "frames": frames, "goal_frame": goal_frame}
+            **({} if stats is None else stats.result()), "frames": frames, "goal_frame": goal_frame}
 
 
 def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
@@ -269,7 +273,8 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
         summary["waypoint"] = {"lookahead": g.config.lookahead, "stride": g.config.stride, "nodes": len(g.episode),
                                "edges": g.num_edges, "radius": g.radius}
     with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        # Rows resumed from an older log may lack newer columns: the union, in first-seen order.
+        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
         w.writerows(rows)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
