@@ -239,7 +239,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     ident = model_identity(ckpt)
     name = f"waypoint-la{args.wp_lookahead}" if planner == "waypoint" else planner  # lookahead is not in `want`
     key = f"{task}-{protocol}-{name}-{method}-s{seed}-{sid}"
-    if (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
+    if not args.rerun and (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
         return row
     ldp_dir = None
     if planner.startswith("ldp"):
@@ -350,6 +350,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
                    help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k: "
                         "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`)")
+    p.add_argument("--rerun", action="store_true",
+                   help="evaluate the requested rows again even where kept (e.g. for newer episode columns); "
+                        "the new row replaces the kept one")
     p.add_argument("--time-plans", action="store_true",
                    help="only time one CEM plan per method, TC-WM and DINO-WM alternately in this process")
     p.add_argument("--repeats", type=int, default=5, help="--time-plans: timed plans per method")

@@ -244,3 +244,17 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     assert rebuilt.resolve() == (tmp_path / "seeds" / "wall-s1.safetensors").resolve()
     with pytest.raises(FileNotFoundError, match="build-default pusht"):
         planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
+
+
+def test_rerun_evaluates_a_kept_row_again_and_replaces_it(results, wm_runs):
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--protocol", "strict",
+                                         "--cem-tasks", "wall", "--methods", "tcwm", "--seeds", "0"])
+    first = planning.run_row("wall", "strict", "random", "none", 0, args)
+    key = f"wall-strict-random-none-s0-{first['settings_id']}"
+    common.keep_row("planning", key, {**first, "successes": -1})  # a stale kept row
+    assert planning.run_row("wall", "strict", "random", "none", 0, args)["successes"] == -1  # kept: not re-run
+    rerun = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--protocol", "strict",
+                                          "--cem-tasks", "wall", "--methods", "tcwm", "--seeds", "0", "--rerun"])
+    again = planning.run_row("wall", "strict", "random", "none", 0, rerun)
+    assert again["successes"] == first["successes"]  # evaluated again, and deterministic under its seeds
+    assert common.kept_row("planning", key)["successes"] == first["successes"]
