@@ -14,10 +14,9 @@ so the object state that manipulation needs lives mostly in z^c. Pooled z keeps 
 Latents are standardised per dim with statistics from the training frames.
 
 Conditioning: by default the planner is conditioned on the planned latent of the current
-frame (and the goal). Pooling over patches blurs *where* the object is (on Lift a linear probe
-reads the cube's x/y from the pooled latent with R^2 0.83 / 0.89, from all patches with
-0.97 / 0.98), so ``condition="patches"`` conditions the planner on every patch of the current
-(and goal) latent instead, flattened, while it still plans pooled latents for the IDM.
+frame (and the goal). Pooling over patches blurs *where* the object is in the image, so
+``condition="patches"`` conditions the planner on every patch of the current (and goal)
+latent instead, flattened, while it still plans pooled latents for the IDM.
 
 Example:
     >>> metrics = train_ldp(wm, "data/lift.h5", None, LDPConfig(), "runs/lift-ldp")   # doctest: +SKIP
