@@ -40,7 +40,7 @@ from torch import Tensor
 
 from agents.common import as_single, split_frameskip
 from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
-from agents.ldp_data import LDPData, build_ldp_data
+from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data
 from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model.windows import Normalizer
 from tcwm_gym.atomic import atomic_path, write_text_atomic
@@ -104,7 +104,7 @@ class LDPConfig:
                 raise ValueError(f"LDPConfig.{name}={getattr(self, name)} must be >= 1")
         if self.latent_clip <= 0:
             raise ValueError(f"LDPConfig.latent_clip={self.latent_clip} must be > 0")
-        if self.condition not in ("plan", "patches"):
+        if self.condition not in CONDITIONS:
             raise ValueError(f"LDPConfig.condition={self.condition!r}; use 'plan' or 'patches'")
         if self.execute > self.horizon:
             raise ValueError(f"LDPConfig.execute={self.execute} exceeds horizon={self.horizon}; lower --execute")

@@ -24,9 +24,13 @@ import torch
 
 from tcwm_gym.data.dataset import OfflineDataset
 from tcwm_gym.data.embed import EmbeddingCache, embedding_path
+from tcwm_gym.evaluation.rollout import encode_episode as encode_patches
 from tcwm_gym.world_model.windows import Normalizer, group_actions
 
-__all__ = ["LDPData", "build_ldp_data", "select_episodes", "encode_episode"]
+__all__ = ["LDPData", "build_ldp_data", "select_episodes", "encode_episode", "pooled", "CONDITIONS"]
+
+CONDITIONS = ("plan", "patches")
+"""Planner conditionings: the planned (pooled) latent, or every patch of the frame flattened."""
 
 log = logging.getLogger(__name__)
 
@@ -78,20 +82,14 @@ def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
     return idx, True
 
 
-def encode_episode(wm: Any, tokens: np.ndarray, proprio: np.ndarray, dims: np.ndarray,
-                   chunk: int = 256, patches: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Pooled planning latents ``(T, d)`` of one episode's cached tokens ``(T, N, D)``.
+def encode_episode(wm: Any, tokens: np.ndarray, proprio: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    """Pooled planning latents ``(T, d)`` of one episode's cached tokens ``(T, N, D)``."""
+    return pooled(encode_patches(wm, tokens, proprio), dims)
 
-    With ``patches=True`` also the flattened per-patch latents ``(T, N * d_z)``, as a pair.
-    """
-    out, flat = [], []
-    for s in range(0, len(tokens), chunk):
-        z = wm.encode_tokens(torch.from_numpy(tokens[s : s + chunk]), proprio[s : s + chunk])
-        out.append(z.mean(dim=-2)[:, torch.as_tensor(dims)].cpu().numpy())
-        if patches:
-            flat.append(z.flatten(1).cpu().numpy())
-    pooled = np.concatenate(out).astype(np.float32)
-    return (pooled, np.concatenate(flat).astype(np.float32)) if patches else pooled
+
+def pooled(z: torch.Tensor, dims: np.ndarray) -> np.ndarray:
+    """Per-patch latents ``(T, N, d_z)`` -> pooled planning latents ``(T, d)`` (mean over patches, ``dims``)."""
+    return z.mean(dim=-2)[:, torch.as_tensor(dims)].cpu().numpy().astype(np.float32)
 
 
 def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingCache, bool]:
@@ -113,7 +111,7 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
 
     ``condition="patches"`` also builds the per-patch conditioning rows (``cond``).
     """
-    if condition not in ("plan", "patches"):
+    if condition not in CONDITIONS:
         raise ValueError(f"condition={condition!r}; use 'plan' or 'patches'")
     patches = condition == "patches"
     ds, ec, owned = _open(dataset, cache, wm)
@@ -126,8 +124,9 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
         offset = 0
         for i in used:
             ep = ds.episode(int(i), keys=("proprio", "actions"))
-            enc = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"], dims, patches=patches)
-            lat[i], flat[i] = enc if patches else (enc, None)
+            z = encode_patches(wm, ec.tokens(ds.names[int(i)]), ep["proprio"])
+            lat[i] = pooled(z, dims)
+            flat[i] = z.flatten(1).cpu().numpy().astype(np.float32) if patches else None
             acts[i], start[i] = ep["actions"].astype(np.float32), offset
             offset += len(lat[i])
     finally:

@@ -28,7 +28,7 @@ from typing import Any
 
 from agents.episode_stats import NEAR_M
 from benchmarks.common import kept_rows, write_results
-from benchmarks.planning import episode_rows
+from benchmarks.planning import episode_rows, row_key
 
 __all__ = ["OUTCOMES", "PUSHED_M", "outcome", "breakdown", "main"]
 
@@ -50,7 +50,7 @@ def outcome(ep: dict[str, Any]) -> str:
 
 def breakdown(row: dict[str, Any]) -> dict[str, Any] | None:
     """Outcome counts of one kept planning row, or ``None`` if its episodes lack the columns."""
-    key = f"{row['task']}-{row['protocol']}-{row['planner']}-{row['method']}-s{row['wm_seed']}-{row['settings_id']}"
+    key = row_key(row["task"], row["protocol"], row["planner"], row["method"], row["wm_seed"], row["settings_id"])
     path = episode_rows(key)
     if not path.exists():
         return None

@@ -116,6 +116,11 @@ def seed_checkpoint(task: str, seed: int) -> Path:
     return SEED_CHECKPOINTS / f"{task}-s{seed}.safetensors"
 
 
+def row_key(task: str, protocol: str, planner: str, method: str, seed: int, settings_id: str) -> str:
+    """Name of a kept row and of its episode files (``planner`` with a waypoint row's lookahead)."""
+    return f"{task}-{protocol}-{planner}-{method}-s{seed}-{settings_id}"
+
+
 def episode_rows(key: str, partial: bool = False) -> Path:
     """Per-episode rows of the row ``key``, committed beside it in ``results/planning_runs/``.
 
@@ -238,7 +243,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     ckpt = checkpoint(args.wm_runs, task, "tcwm" if method in BASELINES.values() else method, seed)
     ident = model_identity(ckpt)
     name = f"waypoint-la{args.wp_lookahead}" if planner == "waypoint" else planner  # lookahead is not in `want`
-    key = f"{task}-{protocol}-{name}-{method}-s{seed}-{sid}"
+    key = row_key(task, protocol, name, method, seed, sid)
     if not args.rerun and (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
         return row
     ldp_dir = None
@@ -315,6 +320,7 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
 def parser() -> argparse.ArgumentParser:
     """The benchmark's command line (every CEM option defaults to the protocol's value)."""
     from agents.ldp import LDPConfig
+    from agents.ldp_data import CONDITIONS
 
     ldp = LDPConfig()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -336,7 +342,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-horizon", type=int, default=ldp.horizon, help="LDP planned latents H_p")
     p.add_argument("--ldp-execute", type=int, default=ldp.execute, help="LDP executed steps H_a")
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
-    p.add_argument("--ldp-condition", default=ldp.condition, choices=["plan", "patches"],
+    p.add_argument("--ldp-condition", default=ldp.condition, choices=list(CONDITIONS),
                    help="LDP planner conditioning: the planned latent, or every patch of the current frame")
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
