@@ -24,9 +24,10 @@ frames (the baselines do not look at frames, so they are not re-run).
 
 Every run uses episode seeds ``99 + k``. A CEM option left unset takes the protocol's value
 (DINO-WM's 300 x 10 on ``dinowm``, whose horizon and executed steps are ``--goal-h``;
-``--horizon`` / ``--execute`` are strict's). LDP is trained on the world model's own training
-dataset and latents (checkpoint header). A row records the settings actually used, the world-model
-steps done (checkpoint header) and the load average before and after the run. Rows are kept
+``--horizon`` / ``--execute`` are strict's). LDP is trained in the world model's latents on its
+own training dataset (checkpoint header), or on ``--ldp-data TASK=PATH`` (e.g. more demos). A
+row records the settings actually used, the world-model steps done (checkpoint header) and the
+load average before and after the run. Rows are kept
 under ``results/planning_runs/`` keyed by task, protocol, planner, method, seed and a hash of the
 requested settings, and are reused only while the checkpoint is unchanged; beside each row,
 ``<key>.episodes.csv`` holds its episodes, and a row still running keeps its finished episodes in
@@ -142,16 +143,32 @@ def model_identity(ckpt: Path) -> dict[str, Any]:
             "wm_id": header_digest(head)}
 
 
-def ldp_settings(args: argparse.Namespace, goal: bool) -> dict[str, Any]:
-    """The LDP options of this run (``LDPConfig`` field names)."""
+def ldp_data(args: argparse.Namespace, task: str | None) -> Path | None:
+    """The dataset ``--ldp-data TASK=PATH`` names for ``task`` (``None``: the world model's own)."""
+    for item in getattr(args, "ldp_data", None) or []:
+        name, sep, path = item.partition("=")
+        if not sep or not path:
+            raise SystemExit(f"--ldp-data {item!r}: write TASK=PATH, e.g. lift=runs/ldp_data/lift200.h5")
+        if name == task:
+            return Path(path)
+    return None
+
+
+def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) -> dict[str, Any]:
+    """The LDP options of this run (``LDPConfig`` field names, plus ``data`` with ``--ldp-data``)."""
     out = {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
            "steps": args.ldp_steps, "goal_conditioned": goal}
     if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
         out["condition"] = args.ldp_condition
+    if (data := ldp_data(args, task)) is not None:
+        from tcwm_gym.data import OfflineDataset
+
+        with OfflineDataset(data) as ds:  # name and size, so another dataset is another planner and row
+            out["data"] = f"{data.name}:{len(ds)}"
     return out
 
 
-def requested(args: argparse.Namespace, protocol: str, ldp_task: bool) -> dict[str, Any]:
+def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str | None = None) -> dict[str, Any]:
     """What the rows of one (task, protocol) ask for (``None`` = the protocol's value).
 
     All planners of a task share it, so its hash groups a model's rows with the random and
@@ -162,17 +179,19 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool) -> dict[s
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
     if ldp_task:
-        return {**base, "ldp": {k: v for k, v in ldp_settings(args, True).items() if k != "goal_conditioned"}}
+        return {**base, "ldp": {k: v for k, v in ldp_settings(args, True, task).items() if k != "goal_conditioned"}}
     # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
     reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
     return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
 
 
-def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
-    """Train (or reuse) the LDP planner + IDM on the world model's own training data and latents.
+def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str, data: Path | None = None) -> Path:
+    """Train (or reuse) the LDP planner + IDM in the world model's latents.
 
-    H_a (``execute``) is left out: the weights do not depend on it, and the row passes it at
-    evaluation, so rows that differ only in H_a share one trained planner.
+    The data is the world model's own training dataset, or ``data`` (``--ldp-data``; its token
+    cache of the model's encoder at the default path, ``tcwm embed``). H_a (``execute``) is left
+    out: the weights do not depend on it, and the row passes it at evaluation, so rows that differ
+    only in H_a share one trained planner.
     """
     from agents.ldp import LDPConfig, train_ldp
     from tcwm_gym.world_model import load_world_model
@@ -184,8 +203,10 @@ def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str) -> Path:
         wm = load_world_model(ckpt, load_encoder=False)
         train = wm.header["train"]
         # The saved H_a is only the planner's default for `tcwm plan` (the rows pass theirs).
-        cfg = LDPConfig(**settings, execute=min(LDPConfig.execute, settings["horizon"]))
-        train_ldp(wm, train["dataset"], train.get("cache"), cfg, out=out, progress=False)
+        cfg = LDPConfig(**{k: v for k, v in settings.items() if k != "data"},
+                        execute=min(LDPConfig.execute, settings["horizon"]))
+        dataset, cache = (train["dataset"], train.get("cache")) if data is None else (data, None)
+        train_ldp(wm, dataset, cache, cfg, out=out, progress=False)
     return out
 
 
@@ -237,7 +258,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
     from agents.protocols import GOAL_H
 
-    want = requested(args, protocol, task in args.ldp_tasks)
+    want = requested(args, protocol, task in args.ldp_tasks, task)
     sid = settings_id(want)
     # The baselines plan through no model; they borrow the TC-WM run's checkpoint for the env's latents.
     ckpt = checkpoint(args.wm_runs, task, "tcwm" if method in BASELINES.values() else method, seed)
@@ -248,7 +269,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
         return row
     ldp_dir = None
     if planner.startswith("ldp"):
-        ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp"), ident["wm_id"])
+        ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp", task), ident["wm_id"], ldp_data(args, task))
     # LDP runs H_a model steps per plan; random actions on an LDP task take the same H_a per "plan",
     # so both run the same budget.
     execute = want["ldp"]["execute"] if "ldp" in want else want.get("execute")
@@ -296,6 +317,7 @@ def budget_label(want: dict[str, Any]) -> str:
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
+        cond += f"-demos{ldp['data'].rsplit(':', 1)[1]}" if "data" in ldp else ""
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
     reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
@@ -344,6 +366,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
     p.add_argument("--ldp-condition", default=ldp.condition, choices=list(CONDITIONS),
                    help="LDP planner conditioning: the planned latent, or every patch of the current frame")
+    p.add_argument("--ldp-data", nargs="*", default=[], metavar="TASK=PATH",
+                   help="train LDP on this dataset of the task (e.g. more demos, `tcwm merge`) instead of the world "
+                        "model's own; its token cache must exist (`tcwm embed`)")
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",

@@ -1,4 +1,4 @@
-"""``tcwm tasks | collect | info | embed``: the data side of the pipeline."""
+"""``tcwm tasks | collect | merge | info | embed``: the data side of the pipeline."""
 
 from __future__ import annotations
 
@@ -26,6 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_config_args(p, CollectConfig, skip=("task", "policy_kwargs"))
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("merge", help="merge datasets of one task (collected with different seeds) into one file")
+    p.add_argument("paths", nargs="+", help="two or more dataset .h5 files, merged in this order")
+    p.add_argument("--out", required=True, help="merged dataset path")
+    p.set_defaults(func=cmd_merge)
 
     p = sub.add_parser("info", help="print a one-line JSON summary of a dataset")
     p.add_argument("path", help="dataset .h5 file")
@@ -81,6 +86,16 @@ def cmd_collect(args: argparse.Namespace) -> int:
     path = collect(cfg, progress=not args.no_progress)
     from tcwm_gym.data import OfflineDataset
 
+    with OfflineDataset(path) as ds:
+        print(json.dumps({"path": str(path), **ds.summary()}))
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from tcwm_gym.data import OfflineDataset
+    from tcwm_gym.data.merge import merge_datasets
+
+    path = merge_datasets(args.paths, args.out)
     with OfflineDataset(path) as ds:
         print(json.dumps({"path": str(path), **ds.summary()}))
     return 0

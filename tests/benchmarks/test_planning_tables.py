@@ -165,6 +165,25 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert len(list((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))) == len(ldp_dirs) + 1
 
 
+def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+    from conftest import write_dot_dataset
+
+    extra = write_dot_dataset(tmp_path / "more.h5", episodes=3, length=24, size=16, seed=1)
+    embed_dataset(extra, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
+            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6"]
+    own = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+    args = planning.parser().parse_args([*base, "--ldp-data", f"wall={extra}", "pusht=elsewhere.h5"])
+    r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
+    assert "demos=3" in r["settings"] and "demos=5" in own["settings"]  # the planner's own episode count
+    assert r["settings_id"] != own["settings_id"] and "-demos3-" in r["budget"] and "demos" not in own["budget"]
+    assert planning.ldp_data(args, "lift") is None  # other tasks keep the world model's own data
+    with pytest.raises(SystemExit, match="TASK=PATH"):
+        planning.ldp_data(planning.parser().parse_args(["--ldp-data", "lift"]), "lift")
+
+
 def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
     args = planning.parser().parse_args(["--time-plans", "--cem-tasks", "wall", "--seeds", "0", "--wm-runs",
                                          str(wm_runs), "--samples", "8", "--topk", "2", "--iterations", "1",
