@@ -33,14 +33,13 @@ requested settings, and are reused only while the checkpoint is unchanged; besid
 ``<key>.episodes.csv`` holds its episodes, and a row still running keeps its finished episodes in
 ``<key>.partial.jsonl`` there (committed), so it resumes from any checkout of the repository.
 ``--wm-runs shipped`` plans through the package's own checkpoints. Tables:
-:mod:`benchmarks.planning_tables`; ``--time-plans``: :mod:`benchmarks.planning_timing`.
+:mod:`benchmarks.planning_tables`; LDP's planners: :mod:`benchmarks.planning_ldp`; ``--time-plans``:
+:mod:`benchmarks.planning_timing`.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import logging
 import shutil
 from pathlib import Path
@@ -48,6 +47,8 @@ from typing import Any
 
 from benchmarks import common
 from benchmarks.common import SEED_CHECKPOINTS, QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
+from benchmarks.planning_ldp import keep_loss_curve, ldp_data, ldp_settings, ldp_used, train_ldp_for
+from tcwm_gym.world_model.checkpoint import header_digest
 
 SCHEMA = 2
 """Version of the kept rows: 1 was raw-unit CEM sampling with one random seed for all model seeds."""
@@ -64,7 +65,7 @@ SHIPPED_RUNS = Path("runs/shipped")  # where --wm-runs shipped links the package
 
 def settings_id(settings: dict[str, Any]) -> str:
     """Short stable hash of a settings dict (part of each kept row's key)."""
-    return hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return header_digest(settings)
 
 
 def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
@@ -143,31 +144,6 @@ def model_identity(ckpt: Path) -> dict[str, Any]:
             "wm_id": header_digest(head)}
 
 
-def ldp_data(args: argparse.Namespace, task: str | None) -> Path | None:
-    """The dataset ``--ldp-data TASK=PATH`` names for ``task`` (``None``: the world model's own)."""
-    for item in getattr(args, "ldp_data", None) or []:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise SystemExit(f"--ldp-data {item!r}: write TASK=PATH, e.g. lift=runs/ldp_data/lift200.h5")
-        if name == task:
-            return Path(path)
-    return None
-
-
-def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) -> dict[str, Any]:
-    """The LDP options of this run (``LDPConfig`` field names, plus ``data`` with ``--ldp-data``)."""
-    out = {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
-           "steps": args.ldp_steps, "goal_conditioned": goal}
-    if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
-        out["condition"] = args.ldp_condition
-    if (data := ldp_data(args, task)) is not None:
-        from tcwm_gym.data import OfflineDataset
-
-        with OfflineDataset(data) as ds:  # name and size, so another dataset is another planner and row
-            out["data"] = f"{data.name}:{len(ds)}"
-    return out
-
-
 def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str | None = None) -> dict[str, Any]:
     """What the rows of one (task, protocol) ask for (``None`` = the protocol's value).
 
@@ -183,52 +159,6 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
     # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
     reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
     return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
-
-
-def train_ldp_for(ckpt: Path, settings: dict[str, Any], wm_id: str, data: Path | None = None) -> Path:
-    """Train (or reuse) the LDP planner + IDM in the world model's latents.
-
-    The data is the world model's own training dataset, or ``data`` (``--ldp-data``; its token
-    cache of the model's encoder at the default path, ``tcwm embed``). H_a (``execute``) is left
-    out: the weights do not depend on it, and the row passes it at evaluation, so rows that differ
-    only in H_a share one trained planner.
-    """
-    from agents.ldp import LDPConfig, train_ldp
-    from tcwm_gym.world_model import load_world_model
-
-    settings = {k: v for k, v in settings.items() if k != "execute"}
-    # Named by the settings and the model, so a retrained model never reuses a stale planner.
-    out = ckpt.parent / f"ldp-{settings_id(settings)}-{wm_id}"
-    if not (out / "ldp.pt").exists():
-        wm = load_world_model(ckpt, load_encoder=False)
-        train = wm.header["train"]
-        # The saved H_a is only the planner's default for `tcwm plan` (the rows pass theirs).
-        cfg = LDPConfig(**{k: v for k, v in settings.items() if k != "data"},
-                        execute=min(LDPConfig.execute, settings["horizon"]))
-        dataset, cache = (train["dataset"], train.get("cache")) if data is None else (data, None)
-        train_ldp(wm, dataset, cache, cfg, out=out, progress=False)
-    return out
-
-
-def keep_loss_curve(ldp_dir: Path, key: str) -> None:
-    """Copy the LDP planner's training-loss curve next to the results (``ldp_curves/<key>_loss.*``)."""
-    dest = common.RESULTS / "ldp_curves"
-    dest.mkdir(parents=True, exist_ok=True)
-    for ext in ("csv", "png"):
-        if (ldp_dir / f"loss.{ext}").exists():
-            shutil.copyfile(ldp_dir / f"loss.{ext}", dest / f"{key}_loss.{ext}")
-
-
-def _ldp_used(ldp_dir: Path) -> dict[str, Any]:
-    """The LDP settings and training steps actually used, from the planner's own files."""
-    cfg = json.loads((ldp_dir / "ldp.json").read_text())["config"]
-    metrics_path = ldp_dir / "metrics.json"
-    metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
-    return {"horizon": cfg["horizon"], "execute": cfg["execute"], "diffusion_steps": cfg["diffusion_steps"],
-            "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
-            "demos": metrics.get("episodes", "?"), "condition": cfg.get("condition", "plan"),
-            "planner_loss": metrics.get("planner_loss", float("nan")),
-            "idm_loss": metrics.get("idm_loss", float("nan"))}
 
 
 def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | None) -> dict[str, Any]:
@@ -286,7 +216,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
     shutil.copyfile(Path(s["out"]) / "episodes.csv", episode_rows(key))
-    ldp = None if ldp_dir is None else _ldp_used(ldp_dir)
+    ldp = None if ldp_dir is None else ldp_used(ldp_dir)
     used = used_settings(planner, s, ldp)
     low, high = s["success_ci95"]
     row = {"task": task, "protocol": protocol, "planner": planner, "method": method, "wm_seed": seed,

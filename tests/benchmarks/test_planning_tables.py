@@ -9,7 +9,7 @@ import shutil
 import pytest
 
 from agents.common import wilson_interval
-from benchmarks import common, planning, planning_tables, planning_timing
+from benchmarks import common, planning, planning_ldp, planning_tables, planning_timing
 from conftest import TINY_MODEL, build_wall_checkpoint
 
 TINY = ["--samples", "8", "--topk", "2", "--iterations", "1", "--horizon", "2", "--execute", "2", "--goal-h", "2",
@@ -179,9 +179,9 @@ def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_
     r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
     assert "demos=3" in r["settings"] and "demos=5" in own["settings"]  # the planner's own episode count
     assert r["settings_id"] != own["settings_id"] and "-demos3-" in r["budget"] and "demos" not in own["budget"]
-    assert planning.ldp_data(args, "lift") is None  # other tasks keep the world model's own data
+    assert planning_ldp.ldp_data(args, "lift") is None  # other tasks keep the world model's own data
     with pytest.raises(SystemExit, match="TASK=PATH"):
-        planning.ldp_data(planning.parser().parse_args(["--ldp-data", "lift"]), "lift")
+        planning_ldp.ldp_data(planning.parser().parse_args(["--ldp-data", "lift"]), "lift")
 
 
 def test_time_plans_alternates_both_models_in_one_process_and_gives_the_ratio(results, wm_runs):
