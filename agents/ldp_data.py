@@ -106,10 +106,13 @@ def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingC
 
 
 def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon: int,
-                   idm_all_episodes: bool = False, condition: str = "plan") -> LDPData:
+                   idm_all_episodes: bool = False, condition: str = "plan",
+                   norms: tuple[Normalizer, Normalizer | None] | None = None) -> LDPData:
     """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``.
 
-    ``condition="patches"`` also builds the per-patch conditioning rows (``cond``).
+    ``condition="patches"`` also builds the per-patch conditioning rows (``cond``). ``norms``
+    (latent, patch standardisation) replaces the ones fitted here: a trained planner's own, so
+    held-out data is scaled as its training data was.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition={condition!r}; use 'plan' or 'patches'")
@@ -153,13 +156,16 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
     if not now:
         raise ValueError(f"no episode of {ds.path} is longer than frameskip={fs} steps; collect longer episodes")
     raw = np.concatenate([lat[i] for i in used])
-    norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps]))
+    norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps])) if norms is None else norms[0]
     cond, cond_norm = None, None
     if patches:
-        fit = Normalizer.fit(np.concatenate([flat[i] for i in plan_eps]))
-        # Background patches barely change; unit-scaling them would turn encoder noise into
-        # features as large as the arm's, so no dim is scaled up beyond the median dim.
-        cond_norm = Normalizer(fit.mean, np.maximum(fit.std, np.median(fit.std)).astype(np.float32))
+        if norms is not None and norms[1] is not None:
+            cond_norm = norms[1]
+        else:
+            fit = Normalizer.fit(np.concatenate([flat[i] for i in plan_eps]))
+            # Background patches barely change; unit-scaling them would turn encoder noise into
+            # features as large as the arm's, so no dim is scaled up beyond the median dim.
+            cond_norm = Normalizer(fit.mean, np.maximum(fit.std, np.median(fit.std)).astype(np.float32))
         cond = np.asarray(cond_norm(np.concatenate([flat[i] for i in used])), np.float32)
     summary = {"episodes": int(len(plan_eps)), "episodes_total": int(len(ds)), "idm_episodes": int(len(idm_eps)),
                "success_filter": filtered, "planner_windows": len(now), "idm_pairs": len(pairs)}

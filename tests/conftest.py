@@ -65,7 +65,8 @@ def write_dot_dataset(path, episodes: int = 4, length: int = 24, size: int = 16,
             states.append(np.r_[pos, a])
             actions.append(a)
             pos = np.clip(pos + a, 2, size - 3)
-        w.add(Episode(index=k, seed=k, frames=np.stack(frames), proprio=np.stack(proprio),
+        # Episode seeds as a collection's: distinct across dataset seeds (seed 0 keeps 0, 1, ...).
+        w.add(Episode(index=k, seed=1000 * seed + k, frames=np.stack(frames), proprio=np.stack(proprio),
                       actions=np.stack(actions), states=np.stack(states),
                       rewards=np.zeros(length, np.float32), probes={"proprio": np.stack(proprio)}))
     return w.finalize()
@@ -110,6 +111,28 @@ def build_wall_checkpoint(root, vis_steps: int = 0):
                       batch_size=8, val_batches=1, vis_steps=vis_steps)
     train(cfg, TINY_MODEL, progress=False)
     return root / "run" / "best.safetensors", Path(ds)
+
+
+def build_ldp_with_heldout(root, config):
+    """A tiny wall TC-WM (:func:`build_wall_checkpoint`), an LDP trained on its 5 dot episodes with
+    ``config``, and 3 dot episodes of another dataset seed with their token cache.
+
+    Returns:
+        (checkpoint path, training dataset path, LDP folder, held-out dataset path).
+    """
+    from pathlib import Path
+
+    from agents.ldp import train_ldp
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.world_model import load_world_model
+
+    root = Path(root)
+    ckpt, path = build_wall_checkpoint(root / "wm")
+    train_ldp(load_world_model(ckpt, load_encoder=False), path, None, config, root / "ldp", progress=False)
+    other = write_dot_dataset(root / "other.h5", episodes=3, length=24, size=16, seed=1)
+    embed_dataset(other, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    return ckpt, path, root / "ldp", other
 
 
 @pytest.fixture(scope="session")
