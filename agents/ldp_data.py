@@ -159,13 +159,13 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
     norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps])) if norms is None else norms[0]
     cond, cond_norm = None, None
     if patches:
-        if norms is not None and norms[1] is not None:
-            cond_norm = norms[1]
-        else:
+        if norms is None:
             fit = Normalizer.fit(np.concatenate([flat[i] for i in plan_eps]))
             # Background patches barely change; unit-scaling them would turn encoder noise into
             # features as large as the arm's, so no dim is scaled up beyond the median dim.
             cond_norm = Normalizer(fit.mean, np.maximum(fit.std, np.median(fit.std)).astype(np.float32))
+        else:
+            cond_norm = norms[1]
         cond = np.asarray(cond_norm(np.concatenate([flat[i] for i in used])), np.float32)
     summary = {"episodes": int(len(plan_eps)), "episodes_total": int(len(ds)), "idm_episodes": int(len(idm_eps)),
                "success_filter": filtered, "planner_windows": len(now), "idm_pairs": len(pairs)}

@@ -18,7 +18,7 @@ SEED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 """Seed rebuilds of the shipped recipes (``<task>-s<k>.safetensors``, committed; see its README)."""
 
 __all__ = ["RESULTS", "SEED_CHECKPOINTS", "machine", "commit", "stamp", "write_results", "markdown_table", "keep_row", "kept_row", "kept_rows",
-           "group_rows", "mean_std", "rank", "QuietGuard", "add_quiet_args"]
+           "group_rows", "mean_std", "rank", "named_paths", "QuietGuard", "add_quiet_args"]
 
 
 def stamp(seed: int | None, **settings: Any) -> dict[str, Any]:
@@ -110,3 +110,18 @@ def mean_std(values: Iterable[Any], digits: int = 2) -> str:
 def rank(value: Any, order: Sequence[Any]) -> int:
     """Position of ``value`` in ``order`` (unknown values sort last): a table-order key."""
     return order.index(value) if value in order else len(order)
+
+
+def named_paths(items: Iterable[str], flag: str, form: str, example: str) -> dict[str, Path]:
+    """``NAME=PATH`` command-line items as a dict (later wins).
+
+    Raises:
+        SystemExit: an item without ``=`` or without a path, with ``form`` and ``example`` as the fix.
+    """
+    out: dict[str, Path] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not path:
+            raise SystemExit(f"{flag} {item!r}: write {form}, e.g. {example}")
+        out[name] = Path(path)
+    return out

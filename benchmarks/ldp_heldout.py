@@ -16,12 +16,12 @@ kept rows. Held-out data must be episodes the planner never saw, e.g. a collecti
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import keep_row, kept_rows, stamp, write_results
+from benchmarks.common import keep_row, kept_rows, named_paths, stamp, write_results
+from benchmarks.planning_ldp import ldp_used
 
 __all__ = ["score", "main"]
 
@@ -53,15 +53,13 @@ def score(planner: Path, checkpoint: Path, data: dict[str, Path], draws: int = 4
                                  f"{data['train']}: it is not held out; collect it with another --seed")
     wm = load_world_model(checkpoint, load_encoder=False)
     agent = LDPAgent.load(planner, wm)
-    metrics = json.loads((planner / "metrics.json").read_text()) if (planner / "metrics.json").exists() else {}
-    cfg = agent.config
+    used = ldp_used(planner)
     rows = []
     for role, path in data.items():
         losses = denoising_losses(agent, path, draws=draws, seed=seed)
-        row = {"task": wm.task, "planner": planner.name, "condition": cfg.condition,
-               "goal_image": cfg.goal_conditioned, "demos": metrics.get("episodes", ""),
-               "train_steps": metrics.get("steps", cfg.steps), "loss_csv_end": metrics.get("planner_loss", ""),
-               "role": role, "dataset": Path(path).name, **losses,
+        row = {"task": wm.task, "planner": planner.name, "condition": used["condition"],
+               "goal_image": used["goal_image"], "demos": used["demos"], "train_steps": used["train_steps"],
+               "loss_csv_end": used["planner_loss"], "role": role, "dataset": Path(path).name, **losses,
                **stamp(seed, draws=draws, planner=str(planner), checkpoint=str(checkpoint), dataset=str(path))}
         keep_row("ldp_heldout", f"{planner.name}-{role}-{Path(path).stem}", row)
         log.info("%s on %s (%s): planner %.4f, IDM %.4f", planner.name, role, path, losses["planner_loss"],
@@ -93,12 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    data = {}
-    for item in args.data:
-        role, sep, path = item.partition("=")
-        if not sep or not path:
-            raise SystemExit(f"--data {item!r}: write ROLE=PATH, e.g. heldout=runs/ldp_data/lift_s1.h5")
-        data[role] = Path(path)
+    data = named_paths(args.data, "--data", "ROLE=PATH", "heldout=runs/ldp_data/lift_s1.h5")
     score(Path(args.planner), Path(args.checkpoint), data, draws=args.draws, seed=args.seed)
     write_tables()
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -22,13 +23,18 @@ __all__ = ["ldp_data", "ldp_settings", "train_ldp_for", "keep_loss_curve", "ldp_
 
 def ldp_data(args: argparse.Namespace, task: str | None) -> Path | None:
     """The dataset ``--ldp-data TASK=PATH`` names for ``task`` (``None``: the world model's own)."""
-    for item in getattr(args, "ldp_data", None) or []:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise SystemExit(f"--ldp-data {item!r}: write TASK=PATH, e.g. lift=runs/ldp_data/lift200.h5")
-        if name == task:
-            return Path(path)
-    return None
+    named = common.named_paths(getattr(args, "ldp_data", None) or [], "--ldp-data", "TASK=PATH",
+                               "lift=runs/ldp_data/lift200.h5")
+    return named.get(task)
+
+
+@lru_cache(maxsize=None)
+def _data_tag(path: Path) -> str:
+    """``<file name>:<episodes>`` of a dataset, opened once per process (every row of a task asks)."""
+    from tcwm_gym.data import OfflineDataset
+
+    with OfflineDataset(path) as ds:
+        return f"{path.name}:{len(ds)}"
 
 
 def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) -> dict[str, Any]:
@@ -37,11 +43,8 @@ def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) 
            "steps": args.ldp_steps, "goal_conditioned": goal}
     if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
         out["condition"] = args.ldp_condition
-    if (data := ldp_data(args, task)) is not None:
-        from tcwm_gym.data import OfflineDataset
-
-        with OfflineDataset(data) as ds:  # name and size, so another dataset is another planner and row
-            out["data"] = f"{data.name}:{len(ds)}"
+    if (data := ldp_data(args, task)) is not None:  # name and size: another dataset is another planner and row
+        out["data"] = _data_tag(data)
     return out
 
 

@@ -79,9 +79,8 @@ def merge_datasets(inputs: Sequence[str | Path], out: str | Path) -> Path:
         with h5py.File(tmp, "w") as f:
             data = f.create_group("data")
             for ds in sets:
-                src = ds._file["data"]
-                for name in ds.names:
-                    src.copy(src[name], data, name=f"demo_{k}")
+                for i in range(len(ds)):
+                    data.copy(ds.group(i), data, name=f"demo_{k}")
                     k += 1
                 sources.append({"path": str(ds.path), "seed": ds.meta.get("seed"), "episodes": len(ds)})
             meta = dict(sets[0].meta, merged_from=sources)
