@@ -18,6 +18,10 @@ _POLICIES: dict[tuple[str, str], str] = {
     ("lift", "scripted"): "tcwm_gym.policies.robosuite_scripted:LiftScriptedPolicy",
     ("can", "scripted"): "tcwm_gym.policies.robosuite_scripted:CanScriptedPolicy",
     ("square", "scripted"): "tcwm_gym.policies.robosuite_scripted:SquareScriptedPolicy",
+    # The scripted demos pushed off course by bursts they correct (perturbed.py).
+    ("lift", "recovery"): "tcwm_gym.policies.perturbed:recovery_policy",
+    ("can", "recovery"): "tcwm_gym.policies.perturbed:recovery_policy",
+    ("square", "recovery"): "tcwm_gym.policies.perturbed:recovery_policy",
     ("reacher", "expert"): "tcwm_gym.policies.dmc_expert:DMCExpertPolicy",
     ("cheetah", "expert"): "tcwm_gym.policies.dmc_expert:DMCExpertPolicy",
     ("hopper", "expert"): "tcwm_gym.policies.dmc_expert:DMCExpertPolicy",

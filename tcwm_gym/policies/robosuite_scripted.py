@@ -147,11 +147,17 @@ class RobosuiteScriptedPolicy(Policy):
 
 
 class LiftScriptedPolicy(RobosuiteScriptedPolicy):
-    """Approach above the cube, descend, close, lift."""
+    """Approach above the cube, descend, close, lift.
+
+    With ``regrasp`` (off for the default demos, on for ``--policy recovery``), a lift that
+    leaves the cube on the table (the hand rose 3 cm, the cube under 1 cm) opens the fingers
+    and starts again from the approach.
+    """
 
     phases = ("approach", "descend", "grasp", "lift")
     hover = 0.08
     lift_height = 0.15
+    regrasp = False
 
     def _setup(self, task) -> None:
         self.offset = np.array([*self._rng.uniform(-0.004, 0.004, 2), self._rng.uniform(-0.006, 0.0)])
@@ -180,10 +186,19 @@ class LiftScriptedPolicy(RobosuiteScriptedPolicy):
         if self.phase == "grasp":
             if self._t >= 8:
                 self._lift_from = eef.copy()
+                self._obj_from = task.object_pos()
                 self._goto("lift")
             return self._move(task, obj, self._mat, CLOSE)
+        if self.regrasp and self._missed(task):
+            self._goto("approach")
+            return self._move(task, eef + [0, 0, 0.03], self._mat, OPEN)
         target = self._lift_from + [0, 0, self.lift_height]
         return self._move(task, target, self._mat, CLOSE)
+
+    def _missed(self, task) -> bool:
+        """The hand rose 3 cm from the grasp and the cube did not follow (under 1 cm)."""
+        rose = task.eef_pos()[2] - self._lift_from[2]
+        return bool(rose > 0.03 and task.object_pos()[2] - self._obj_from[2] < 0.01)
 
 
 class CanScriptedPolicy(RobosuiteScriptedPolicy):

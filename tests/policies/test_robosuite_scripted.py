@@ -55,47 +55,8 @@ def test_pose_action_direction_and_saturation():
     assert a[5] > 0 and np.allclose(a[3:5], 0, atol=1e-9)
 
 
-class _KinematicStub:
-    """A kinematic stand-in (not robosuite) for the phase logic: the grip site moves by
-    the commanded delta, and a closed gripper carries the cube with it."""
-
-    def __init__(self, cube=(0.05, -0.02, 0.83)):
-        self.pos = np.array([-0.1, 0.0, 1.0])
-        self.mat = down_rotation(np.pi / 2 + 0.3)
-        self.cube = np.array(cube)
-        self.cube_mat = _rz(0.2)
-        self.grip = OPEN
-
-    def eef_pos(self):
-        return self.pos.copy()
-
-    def eef_mat(self):
-        return self.mat.copy()
-
-    def object_pos(self):
-        return self.cube.copy()
-
-    def object_mat(self):
-        return self.cube_mat.copy()
-
-    def apply(self, a):
-        held = self.grip == CLOSE and np.linalg.norm(self.cube - self.pos) < 0.02
-        delta = 0.3 * a[:3] * 0.05
-        self.pos = self.pos + delta
-        rv = 0.3 * a[3:6] * 0.5
-        angle = np.linalg.norm(rv)
-        if angle > 1e-12:
-            k = rv / angle
-            kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-            rot = np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
-            self.mat = rot @ self.mat
-        if held:
-            self.cube = self.cube + delta
-        self.grip = CLOSE if a[6] > 0 else OPEN
-
-
-def test_lift_phase_sequence_on_kinematic_stub():
-    stub = _KinematicStub()
+def test_lift_phase_sequence_on_kinematic_stub(kinematic_stub):
+    stub = kinematic_stub()
     policy = LiftScriptedPolicy(task="lift", noise=0.0)
     policy.reset(stub, np.random.default_rng(0))
     seen = [policy.phase]
@@ -113,12 +74,12 @@ def test_lift_phase_sequence_on_kinematic_stub():
     assert policy.accept(0.0, True) and not policy.accept(10.0, False)
 
 
-def test_noise_is_seeded_and_validated():
+def test_noise_is_seeded_and_validated(kinematic_stub):
     with pytest.raises(ValueError, match="noise"):
         LiftScriptedPolicy(task="lift", noise=-1)
     acts = []
     for _ in range(2):
-        stub = _KinematicStub()
+        stub = kinematic_stub()
         p = make_policy("lift", "scripted", noise=0.1)
         p.reset(stub, np.random.default_rng(7))
         acts.append(p.act(stub))
@@ -127,18 +88,9 @@ def test_noise_is_seeded_and_validated():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["lift", "can", "square"])
-def test_scripted_episode_succeeds(name):
+def test_scripted_episode_succeeds(name, robosuite_episode):
     """One seeded demonstration per task reaches robosuite's own success test."""
-    from tcwm_gym.tasks import make_task
-
-    task = make_task(name, image_size=32)
     policy = make_policy(name, "scripted", noise=0.05)
-    task.reset(seed=0)
-    policy.reset(task, np.random.default_rng(0))
-    for _ in range(task.spec.max_steps):
-        res = task.step(policy.act(task))
-        if res.terminated:
-            break
-    assert res.terminated and task.is_success()
-    assert policy.accept(0.0, task.is_success())
-    task.close()
+    terminated, success = robosuite_episode(name, policy)
+    assert terminated and success
+    assert policy.accept(0.0, success)
