@@ -82,8 +82,12 @@ def merge_datasets(inputs: Sequence[str | Path], out: str | Path) -> Path:
                 for i in range(len(ds)):
                     data.copy(ds.group(i), data, name=f"demo_{k}")
                     k += 1
-                sources.append({"path": str(ds.path), "seed": ds.meta.get("seed"), "episodes": len(ds)})
+                sources.append({"path": str(ds.path), "seed": ds.meta.get("seed"), "episodes": len(ds),
+                                "policy": ds.meta.get("policy")})
             meta = dict(sets[0].meta, merged_from=sources)
+            policies = list(dict.fromkeys(str(src["policy"]) for src in sources))
+            if len(policies) > 1:  # e.g. scripted demos and perturbed ones: say both, not the first
+                meta["policy"] = "+".join(policies)
             data.attrs["format"] = FORMAT
             data.attrs["meta"] = json.dumps(meta, sort_keys=True)
             data.attrs["episodes"] = k

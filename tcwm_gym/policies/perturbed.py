@@ -17,7 +17,7 @@ Example:
     >>> from tcwm_gym.policies import make_policy
     >>> policy = make_policy("lift", "recovery")
     >>> policy.base.regrasp, policy.burst_prob
-    (True, 0.04)
+    (True, 0.1)
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class PerturbedPolicy(Policy):
 
     name = "recovery"
 
-    def __init__(self, base: Policy, burst_prob: float = 0.04, burst_steps: tuple[int, int] = (4, 10),
+    def __init__(self, base: Policy, burst_prob: float = 0.1, burst_steps: tuple[int, int] = (4, 10),
                  burst_scale: tuple[float, float] = (0.3, 0.7), position_dims: int = 3,
                  phases: tuple[str, ...] = ("approach", "descend")) -> None:
         if not 0.0 <= burst_prob <= 1.0:

@@ -40,6 +40,14 @@ def test_merge_copies_every_episode_in_order(tmp_path):
         sources = m.meta["merged_from"]
         assert [s["seed"] for s in sources] == [0, 1] and [s["episodes"] for s in sources] == [3, 2]
         assert m.summary()["episodes"] == 5
+        assert m.meta["policy"] == "random" and [s["policy"] for s in sources] == ["random", "random"]
+
+
+def test_merge_of_two_policies_names_both(tmp_path):
+    a, b = _write(tmp_path / "a.h5", 0, 2), _write(tmp_path / "b.h5", 1, 2, policy="drift")
+    with OfflineDataset(merge_datasets([a, b], tmp_path / "ab.h5")) as m:
+        assert m.meta["policy"] == "random+drift"
+        assert [s["policy"] for s in m.meta["merged_from"]] == ["random", "drift"]
 
 
 def test_merge_refuses_overlapping_collections(tmp_path):
