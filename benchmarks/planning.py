@@ -218,6 +218,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     shutil.copyfile(Path(s["out"]) / "episodes.csv", episode_rows(key))
     ldp = None if ldp_dir is None else ldp_used(ldp_dir)
     used = used_settings(planner, s, ldp)
+    if ldp is not None and "data" in want["ldp"]:  # `<file>:<episodes>` of --ldp-data, beside demos=
+        used["data"] = want["ldp"]["data"]
     low, high = s["success_ci95"]
     row = {"task": task, "protocol": protocol, "planner": planner, "method": method, "wm_seed": seed,
            "agent_seed": s["agent_seed"], "settings_id": sid, "budget": budget_label(want),
@@ -247,7 +249,8 @@ def budget_label(want: dict[str, Any]) -> str:
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
-        cond += f"-demos{ldp['data'].rsplit(':', 1)[1]}" if "data" in ldp else ""
+        # The dataset's file stem (e.g. lift200, lift_mix200): two datasets of one size are two rows.
+        cond += f"-{Path(ldp['data'].rsplit(':', 1)[0]).stem}" if "data" in ldp else ""
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
     reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"

@@ -178,7 +178,14 @@ def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_
     args = planning.parser().parse_args([*base, "--ldp-data", f"wall={extra}", "pusht=elsewhere.h5"])
     r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
     assert "demos=3" in r["settings"] and "demos=5" in own["settings"]  # the planner's own episode count
-    assert r["settings_id"] != own["settings_id"] and "-demos3-" in r["budget"] and "demos" not in own["budget"]
+    assert r["settings_id"] != own["settings_id"] and "-more-" in r["budget"] and "-more-" not in own["budget"]
+    assert "data=more.h5:3" in r["settings"] and "data=" not in own["settings"]
+    # another dataset of the same size (e.g. perturbed demos) is another planner, row and label
+    other = write_dot_dataset(tmp_path / "other.h5", episodes=3, length=24, size=16, seed=2)
+    embed_dataset(other, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    r2 = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0,
+                          planning.parser().parse_args([*base, "--ldp-data", f"wall={other}"]))
+    assert r2["settings_id"] != r["settings_id"] and "-other-" in r2["budget"] and "data=other.h5:3" in r2["settings"]
     assert planning_ldp.ldp_data(args, "lift") is None  # other tasks keep the world model's own data
     with pytest.raises(SystemExit, match="TASK=PATH"):
         planning_ldp.ldp_data(planning.parser().parse_args(["--ldp-data", "lift"]), "lift")
