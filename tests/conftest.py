@@ -145,7 +145,8 @@ def wall_checkpoint(tmp_path_factory):
 from tcwm_gym.policies.robosuite_scripted import CLOSE, OPEN, down_rotation  # noqa: E402
 
 
-def _rz(a: float) -> np.ndarray:
+def rz(a: float) -> np.ndarray:
+    """Rotation by ``a`` radians about the world z axis."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
@@ -158,7 +159,7 @@ class KinematicStub:
         self.pos = np.array([-0.1, 0.0, 1.0])
         self.mat = down_rotation(np.pi / 2 + 0.3)
         self.cube = np.array(cube)
-        self.cube_mat = _rz(0.2)
+        self.cube_mat = rz(0.2)
         self.grip = OPEN
         self.sticky = sticky  # False: the fingers never hold the cube (a grasp that always misses)
 

@@ -9,6 +9,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import pytest
 
+from conftest import rz
 from tcwm_gym.policies import make_policy
 from tcwm_gym.policies.robosuite_scripted import (
     CLOSE,
@@ -19,11 +20,6 @@ from tcwm_gym.policies.robosuite_scripted import (
     pose_action,
     wrap_angle,
 )
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
 
 def test_angle_helpers():
@@ -51,7 +47,7 @@ def test_pose_action_direction_and_saturation():
     a = pose_action(pos, r, pos + [0.01, -0.5, 0.0], r, CLOSE)
     assert 0 < a[0] < 1 and a[1] == -1.0 and a[6] == 1.0  # proportional, then clipped
     # a target turned +0.2 rad about world z asks for a positive z rotation only
-    a = pose_action(pos, r, pos, _rz(0.2) @ r, OPEN)
+    a = pose_action(pos, r, pos, rz(0.2) @ r, OPEN)
     assert a[5] > 0 and np.allclose(a[3:5], 0, atol=1e-9)
 
 
