@@ -23,12 +23,13 @@ from typing import Any
 from benchmarks.common import keep_row, kept_rows, named_paths, stamp, write_results
 from benchmarks.planning_ldp import ldp_used
 
-__all__ = ["score", "main"]
+__all__ = ["episode_seeds", "score", "main"]
 
 log = logging.getLogger(__name__)
 
 
-def _seeds(path: Path) -> set[int]:
+def episode_seeds(path: Path) -> set[int]:
+    """The episode seeds of a dataset (to check that held-out data is held out)."""
     from tcwm_gym.data import OfflineDataset
 
     with OfflineDataset(path) as ds:
@@ -46,9 +47,9 @@ def score(planner: Path, checkpoint: Path, data: dict[str, Path], draws: int = 4
     from tcwm_gym.world_model import load_world_model
 
     if "train" in data:
-        train_seeds = _seeds(data["train"])
+        train_seeds = episode_seeds(data["train"])
         for role, path in data.items():
-            if role != "train" and (shared := train_seeds & _seeds(path)):
+            if role != "train" and (shared := train_seeds & episode_seeds(path)):
                 raise ValueError(f"{path} shares {len(shared)} episode seeds with the training data "
                                  f"{data['train']}: it is not held out; collect it with another --seed")
     wm = load_world_model(checkpoint, load_encoder=False)

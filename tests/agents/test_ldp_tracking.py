@@ -1,0 +1,134 @@
+"""agents.ldp_tracking and benchmarks.ldp_tracking on real Wall episodes with a tiny TC-WM + LDP."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import TINY_MODEL
+
+from agents.ldp import LDPAgent, LDPConfig, train_ldp
+from agents.ldp_tracking import load_demos, track_demo
+from benchmarks import common, ldp_tracking
+from tcwm_gym.tasks import make_task
+
+CFG = LDPConfig(horizon=3, execute=2, diffusion_steps=4, planner_hidden=16, planner_depth=1, idm_hidden=16,
+                idm_depth=1, steps=20, batch_size=16)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    """A tiny TC-WM and LDP trained on 4 real Wall episodes, and 3 Wall episodes of another seed."""
+    from tcwm_gym.data.collect import CollectConfig, collect
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.world_model import load_world_model
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("ldp_tracking")
+    enc = load_encoder("random", dim=24, grid=2, input_size=16, seed=0)
+    paths, caches = {}, {}
+    for name, seed, n in (("train", 0, 4), ("heldout", 1, 3)):
+        paths[name] = collect(CollectConfig(task="wall", episodes=n, max_steps=40, out=str(root / f"{name}.h5"),
+                                            image_size=16, seed=seed), progress=False)
+        caches[name] = embed_dataset(paths[name], enc, progress=False)
+    train(TrainConfig(dataset=str(paths["train"]), cache=str(caches["train"]), out=str(root / "run"), steps=4,
+                      batch_size=8, val_batches=1, vis_steps=0), TINY_MODEL, progress=False)
+    ckpt = root / "run" / "best.safetensors"
+    wm = load_world_model(ckpt)
+    train_ldp(load_world_model(ckpt, load_encoder=False), paths["train"], caches["train"], CFG, root / "ldp",
+              progress=False)
+    return root, ckpt, wm, paths["heldout"]
+
+
+def test_replay_reproduces_each_demo_exactly(setup):
+    root, _, wm, held = setup
+    agent, task = LDPAgent.load(root / "ldp", wm), make_task("wall", image_size=16)
+    demos = load_demos(held, "wall", successful_only=False)
+    assert len(demos) == 3 and [d.index for d in demos] == [0, 1, 2]
+    for d in demos:
+        r = track_demo(task, wm, agent, d, "replay")
+        # The demo's last state is the goal: a faithful replay ends on it (or succeeds before it).
+        assert r["success"] and r["env_steps"] <= r["demo_steps"] == len(d.actions)
+        if r["env_steps"] == r["demo_steps"]:
+            assert r["final_state_error"] < 1e-9
+
+
+def test_idm_and_ldp_controllers_are_seeded_and_budgeted(setup):
+    root, _, wm, held = setup
+    agent, task = LDPAgent.load(root / "ldp", wm), make_task("wall", image_size=16)
+    demo = next(d for d in load_demos(held, "wall", successful_only=False)
+                if not track_demo(task, wm, agent, d, "idm")["success_at_start"])
+    for controller in ("idm", "ldp"):
+        a = track_demo(task, wm, agent, demo, controller, seed=3, margin=0.5)
+        assert a == track_demo(task, wm, agent, demo, controller, seed=3, margin=0.5)
+        assert a["controller"] == controller and 0 < a["env_steps"] <= round(1.5 * len(demo.actions))
+        assert a["success"] or a["env_steps"] == round(1.5 * len(demo.actions))
+    # The IDM's oracle plan differs from the planner's own: not the same actions, so not the same end.
+    idm, ldp = (track_demo(task, wm, agent, demo, c, seed=3) for c in ("idm", "ldp"))
+    assert idm["final_state_error"] != ldp["final_state_error"] or idm["env_steps"] != ldp["env_steps"]
+
+
+def test_refusals(setup):
+    root, _, wm, held = setup
+    agent, task = LDPAgent.load(root / "ldp", wm), make_task("wall", image_size=16)
+    demo = load_demos(held, "wall", episodes=1, successful_only=False)[0]
+    with pytest.raises(ValueError, match="unknown controller"):
+        track_demo(task, wm, agent, demo, "teleport")
+    with pytest.raises(ValueError, match="not the planner's 'pointmaze'"):
+        load_demos(held, "pointmaze")
+
+
+def test_benchmark_keeps_rows_resumes_and_tables(setup, tmp_path, monkeypatch):
+    root, ckpt, _, held = setup
+    monkeypatch.setattr(common, "RESULTS", tmp_path / "results")
+    rows = ldp_tracking.run(root / "ldp", ckpt, held, ["replay", "idm"], episodes=2, successful_only=False,
+                             progress=False)
+    assert [r["controller"] for r in rows] == ["replay", "idm"] and all(r["episodes"] == 2 for r in rows)
+    assert rows[0]["successes"] == 2 and rows[0]["ci95_low"] < 1.0 == rows[0]["ci95_high"]
+    part = next((common.RESULTS / "ldp_tracking_runs").glob("*-idm-*.partial.jsonl"))
+    eps = [json.loads(line) for line in part.read_text().splitlines()]
+    assert len(eps) == 2 and {e["controller"] for e in eps} == {"idm"}
+    # A kept row is reused; a lost row is rebuilt from its partial episodes without rerunning them.
+    (common.RESULTS / "ldp_tracking_runs" / f"{part.name[:-len('.partial.jsonl')]}.json").unlink()
+    part.write_text("\n".join(json.dumps(dict(e, env_steps=999)) for e in eps) + "\n")
+    again = ldp_tracking.run(root / "ldp", ckpt, held, ["replay", "idm"], episodes=2, successful_only=False,
+                             progress=False)
+    assert again[0] == rows[0] and again[1]["env_steps_mean"] == 999
+    ldp_tracking.write_tables()
+    md = (common.RESULTS / "ldp_tracking.md").read_text()
+    assert md.count("| wall |") == 2 and np.isclose(rows[0]["success_rate"], 1.0)
+    with pytest.raises(SystemExit, match="does not exist"):
+        ldp_tracking.main(["--planner", str(tmp_path / "none"), "--checkpoint", str(ckpt), "--data", str(held)])
+
+
+def test_nn_retrieves_the_nearest_training_frame_and_its_own_future(setup):
+    from agents.ldp_tracking import _retrieved_plan, retrieval_index
+
+    root, ckpt, wm, held = setup
+    agent = LDPAgent.load(root / "ldp", wm)
+    train_path = root / "train.h5"
+    index = retrieval_index(wm, agent, train_path)
+    own = load_demos(train_path, "wall", episodes=1, successful_only=False)[0]
+    # A training frame retrieves itself, so the plan is its own next H_a grid latents.
+    z = wm.encode(own.rgb[:1], own.proprio[:1])
+    plan = _retrieved_plan(agent, index, z).numpy()
+    fs = wm.frameskip
+    want = agent.features(wm.encode(own.rgb[fs:fs * (CFG.execute + 1):fs], own.proprio[fs:fs * (CFG.execute + 1):fs]))
+    # The index is built from the float16 token cache, the query from live float32 tokens.
+    np.testing.assert_allclose(plan, want.numpy(), rtol=0, atol=1e-2)
+    other = load_demos(train_path, "wall", successful_only=False)[1]
+    elsewhere = _retrieved_plan(agent, index, wm.encode(other.rgb[:1], other.proprio[:1])).numpy()
+    assert np.abs(elsewhere - plan).max() > 0.1
+    task = make_task("wall", image_size=16)
+    demo = load_demos(held, "wall", episodes=1, successful_only=False)[0]
+    r = track_demo(task, wm, agent, demo, "nn", seed=1, index=index)
+    assert r == track_demo(task, wm, agent, demo, "nn", seed=1, index=index) and r["controller"] == "nn"
+    with pytest.raises(ValueError, match="needs index="):
+        track_demo(task, wm, agent, demo, "nn")
+    with pytest.raises(ValueError, match="--index-data"):
+        ldp_tracking.run(root / "ldp", ckpt, held, ["nn"], episodes=1, successful_only=False, progress=False)
+    with pytest.raises(ValueError, match="shares 3 episode seeds"):
+        ldp_tracking.run(root / "ldp", ckpt, held, ["nn"], episodes=1, successful_only=False, index_data=held,
+                         progress=False)
