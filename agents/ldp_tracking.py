@@ -121,11 +121,11 @@ def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo
         return agent.env_actions(z_now, z_goal)
     if controller == "nn":
         plan = _retrieved_plan(agent, index, z_now)
-        return split_frameskip(agent.decode_actions(agent.features(z_now[0]), plan).clamp(-1.0, 1.0), fs)
-    k = step // fs
-    plan = targets[min(k, len(targets) - 1):k + h_a]
-    if len(plan) < h_a:  # past the demo's end: hold its last latent as the target
-        plan = torch.cat([plan, targets[-1:].expand(h_a - len(plan), -1)])
+    else:
+        k = step // fs
+        plan = targets[min(k, len(targets) - 1):k + h_a]
+        if len(plan) < h_a:  # past the demo's end: hold its last latent as the target
+            plan = torch.cat([plan, targets[-1:].expand(h_a - len(plan), -1)])
     acts = agent.decode_actions(agent.features(z_now[0]), plan)
     return split_frameskip(acts.clamp(-1.0, 1.0), fs)
 
