@@ -12,7 +12,8 @@ simulator, each for as many env steps as the demo took plus a margin:
 * ``ldp`` is the trained planner + IDM, as in :mod:`agents.plan_eval`, from the same start.
 * ``nn`` replaces the diffusion planner by retrieval: every ``H_a`` model steps the training frame
   nearest to the current one (in the planner's own conditioning space) is found and its demo's next
-  ``H_a`` latents are the plan the IDM tracks. Model and training data only, no simulator: a planner.
+  ``H_a`` latents are the plan the IDM tracks (:class:`agents.retrieval.RetrievalAgent`, also a
+  ``tcwm plan --planner nn`` planner). Model and training data only, no simulator: a planner.
 
 If ``idm`` succeeds where ``ldp`` fails, the planner's latents are what is short; if ``idm`` fails too,
 the IDM (or what the latent holds about the object) is. Nothing here is planning: the demo's future
@@ -31,7 +32,7 @@ import torch
 from agents.common import split_frameskip
 from agents.episode_stats import ReachStats
 
-__all__ = ["CONTROLLERS", "TrackingDemo", "load_demos", "retrieval_index", "track_demo"]
+__all__ = ["CONTROLLERS", "TrackingDemo", "load_demos", "track_demo"]
 
 Controller = Literal["replay", "idm", "ldp", "nn"]
 CONTROLLERS: tuple[str, ...] = ("replay", "idm", "ldp", "nn")
@@ -76,27 +77,6 @@ def load_demos(path: str | Path, task: str, episodes: int | None = None,
     return demos
 
 
-def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None) -> Any:
-    """The ``nn`` controller's index: the planner's training windows of ``dataset``, scaled as the planner's.
-
-    Returns:
-        :class:`~agents.ldp_data.LDPData` with the planner's own standardisations.
-    """
-    from agents.ldp_data import build_ldp_data
-
-    return build_ldp_data(wm, dataset, cache, agent.dims, agent.config.horizon, condition=agent.config.condition,
-                          norms=(agent.latent_norm, agent.cond_norm))
-
-
-def _retrieved_plan(agent: Any, index: Any, z_now: torch.Tensor) -> torch.Tensor:
-    """The next ``H_a`` latents of the training window whose current frame is nearest to ``z_now``."""
-    keys = index.latents if index.cond is None else index.cond
-    q = agent.condition(z_now[0]).cpu().numpy().astype(np.float32)
-    j = int(np.argmin(((keys[index.now_idx] - q) ** 2).sum(axis=1)))
-    plan = index.latents[index.plan_idx[j, : agent.config.execute]]
-    return torch.as_tensor(plan, dtype=torch.float32, device=agent.device)
-
-
 def _demo_targets(wm: Any, agent: Any, demo: TrackingDemo) -> torch.Tensor:
     """The demo's planning features at every model step after the first, ``(K, d')``."""
     fs = int(wm.frameskip)
@@ -109,7 +89,7 @@ def _demo_targets(wm: Any, agent: Any, demo: TrackingDemo) -> torch.Tensor:
 
 
 def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo, targets: torch.Tensor | None,
-             step: int, index: Any = None) -> np.ndarray:
+             step: int, retriever: Any = None) -> np.ndarray:
     """The env actions of the next chunk of ``controller`` at env step ``step``."""
     fs, h_a = int(wm.frameskip), int(agent.config.execute)
     if controller == "replay":
@@ -120,7 +100,7 @@ def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo
         z_goal = wm.encode(demo.rgb[-1:], demo.proprio[-1:]) if agent.config.goal_conditioned else None
         return agent.env_actions(z_now, z_goal)
     if controller == "nn":
-        plan = _retrieved_plan(agent, index, z_now)
+        plan = retriever.plan(z_now)
     else:
         k = step // fs
         plan = targets[min(k, len(targets) - 1):k + h_a]
@@ -131,7 +111,7 @@ def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo
 
 
 def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: Controller, seed: int = 0,
-               margin: float = 0.5, index: Any = None) -> dict[str, Any]:
+               margin: float = 0.5, retriever: Any = None) -> dict[str, Any]:
     """Run ``controller`` from the demo's first state for ``(1 + margin) x`` its length; one result row.
 
     Args:
@@ -142,15 +122,16 @@ def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: C
         controller: ``replay``, ``idm`` or ``ldp`` (module docstring).
         seed: the agent's sampling-noise seed for this episode.
         margin: extra env steps beyond the demo's length, as a fraction of it.
-        index: :func:`retrieval_index` of the planner's training data (``nn`` only).
+        retriever: :class:`~agents.retrieval.RetrievalAgent` over the planner's training data (``nn`` only).
 
     Raises:
-        ValueError: an unknown controller, or ``nn`` without an index.
+        ValueError: an unknown controller, or ``nn`` without a retriever.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {CONTROLLERS}")
-    if controller == "nn" and index is None:
-        raise ValueError("the nn controller needs index=retrieval_index(...) of the planner's training data")
+    if controller == "nn" and retriever is None:
+        raise ValueError("the nn controller needs retriever=RetrievalAgent(agent, retrieval_index(...)) of the "
+                         "planner's training data")
     task.reset(seed=demo.seed)
     task.set_state(demo.states[0])
     agent.reset(seed=seed)
@@ -162,7 +143,7 @@ def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: C
     steps, success = 0, bool(task.is_success(goal))
     at_start = success
     while steps < budget and not success:
-        chunk = _actions(controller, wm, agent, task, demo, targets, steps, index)
+        chunk = _actions(controller, wm, agent, task, demo, targets, steps, retriever)
         if len(chunk) == 0:
             break
         for a in chunk[: budget - steps]:

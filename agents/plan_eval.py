@@ -1,12 +1,14 @@
-"""The goal-reaching evaluation behind ``tcwm plan``: two named protocols, four planners.
+"""The goal-reaching evaluation behind ``tcwm plan``: two named protocols, seven planners.
 
 ``--protocol`` (:mod:`agents.protocols`) fixes where starts and goals come from, the CEM
 and MPC settings, the step budget, when success is tested and whether CEM may check its
 plan in the simulator: ``dinowm`` is DINO-WM's evaluation (with its simulator feedback,
 labelled in every output), ``strict`` has no simulator feedback and harder goals.
-``--planner`` is ``cem`` (CEM-MPC through the world model), ``oracle`` (the same CEM with
-the simulator as the model, :mod:`agents.oracle`), ``ldp`` (latent diffusion planning) or
-``random`` (uniform random actions, the chance baseline).
+``--planner`` is ``cem`` (CEM-MPC through the world model), ``waypoint`` (the same CEM toward
+waypoints among the training data's latents, :mod:`agents.waypoints`), ``oracle`` (the same CEM
+with the simulator as the model, :mod:`agents.oracle`), ``ldp`` (latent diffusion planning),
+``nn`` (the LDP's inverse dynamics tracking the nearest training frame's future,
+:mod:`agents.retrieval`) or ``random`` (uniform random actions, the chance baseline).
 
 ``--perturb noise|jitter`` corrupts every observed frame before the model encodes it (the
 paper's test-time perturbations: Gaussian pixel noise sigma 0.1, or colour jitter); goals stay
@@ -59,9 +61,10 @@ class PlanEvalConfig:
 
     checkpoint: str
     """World-model checkpoint (.safetensors)."""
-    planner: Literal["cem", "waypoint", "oracle", "ldp", "random"] = "cem"
+    planner: Literal["cem", "waypoint", "oracle", "ldp", "nn", "random"] = "cem"
     """Planner: CEM-MPC on the model, CEM toward waypoints among the dataset's latents, the same CEM on the
-    simulator (oracle), latent diffusion, or random actions."""
+    simulator (oracle), latent diffusion, the LDP's IDM tracking the nearest training frame's future (nn),
+    or random actions."""
     protocol: Literal["strict", "dinowm"] = "strict"
     """Evaluation protocol: strict (no simulator feedback, hard goals, step budget) or dinowm (DINO-WM's, exactly)."""
     episodes: int = 50
@@ -81,7 +84,9 @@ class PlanEvalConfig:
     max_steps: int | None = None
     """Env-step budget per episode; None: strict the task's episode length, dinowm max-replans whole plans."""
     ldp: str | None = None
-    """Folder of a trained LDP planner (`--planner ldp`)."""
+    """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
+    nn_data: str | None = None
+    """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None
@@ -123,8 +128,8 @@ class PlanEvalConfig:
             raise ValueError(f"--episodes {self.episodes} must be >= 1")
         if self.goal_h < 1:
             raise ValueError(f"--goal-h {self.goal_h} must be >= 1")
-        if self.planner == "ldp" and not self.ldp:
-            raise ValueError("--planner ldp needs --ldp DIR (train one with `tcwm train-ldp`)")
+        if self.planner in ("ldp", "nn") and not self.ldp:
+            raise ValueError(f"--planner {self.planner} needs --ldp DIR (train one with `tcwm train-ldp`)")
 
 
 def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, run_seed: int) -> Any:
@@ -145,7 +150,19 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
         return cem if cfg.planner == "cem" else _waypoint_agent(cfg, wm, cem)
     from agents.ldp import LDPAgent
 
-    return LDPAgent.load(cfg.ldp, wm, execute=cfg.execute)
+    ldp = LDPAgent.load(cfg.ldp, wm, execute=cfg.execute)
+    return ldp if cfg.planner == "ldp" else _retrieval_agent(cfg, wm, ldp)
+
+
+def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
+    """The LDP's IDM tracking the nearest training frame's future (``--planner nn``)."""
+    from agents.retrieval import RetrievalAgent, retrieval_index
+
+    train = wm.header.get("train", {})
+    data, cache = (cfg.nn_data, None) if cfg.nn_data else (train.get("dataset"), train.get("cache"))
+    if not data:
+        raise ValueError("--planner nn needs --nn-data PATH: this checkpoint's header names no training dataset")
+    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache))
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
@@ -289,6 +306,8 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
+    if fields["nn_data"] is None:  # absent unless set, so logs written before the field still resume
+        del fields["nn_data"]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.
     return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None,
             "checkpoint_header": _header_digest(ckpt) if ckpt.is_file() else None}

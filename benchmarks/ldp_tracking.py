@@ -83,7 +83,8 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
     from tqdm import tqdm
 
     from agents.ldp import LDPAgent
-    from agents.ldp_tracking import load_demos, retrieval_index, track_demo
+    from agents.ldp_tracking import load_demos, track_demo
+    from agents.retrieval import RetrievalAgent, retrieval_index
     from agents.common import stream_seed
     from tcwm_gym.tasks import make_task
     from tcwm_gym.world_model import load_world_model
@@ -94,7 +95,7 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
     demos = load_demos(data, wm.task, episodes, successful_only=successful_only)
     if len(demos) < episodes:
         log.warning("%s holds only %d successful demos; tracking those", data, len(demos))
-    index = None
+    retriever = None
     if "nn" in controllers:
         if index_data is None:
             raise ValueError("the nn controller retrieves from the planner's training data: pass --index-data PATH")
@@ -103,7 +104,7 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
         if shared := episode_seeds(index_data) & episode_seeds(data):
             raise ValueError(f"{data} shares {len(shared)} episode seeds with --index-data {index_data}: "
                              "track demos of another collection seed")
-        index = retrieval_index(wm, agent, index_data)
+        retriever = RetrievalAgent(agent, retrieval_index(wm, agent, index_data))
     task = make_task(wm.task, image_size=int(wm.header.get("image_size", 128)))
     rows = []
     try:
@@ -120,7 +121,7 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
                 for demo in tqdm(demos[len(eps):], desc=f"{wm.task} {controller}", disable=not progress,
                                  initial=len(eps), total=len(demos)):
                     eps.append(track_demo(task, wm, agent, demo, controller, seed=stream_seed(demo.seed, seed),
-                                          margin=margin, index=index))
+                                          margin=margin, retriever=retriever))
                     fh.write(json.dumps(eps[-1]) + "\n")
                     fh.flush()
             row = _row(wm.task, planner, data, controller, eps, used, seed, margin, checkpoint,

@@ -103,29 +103,17 @@ def test_benchmark_keeps_rows_resumes_and_tables(setup, tmp_path, monkeypatch):
         ldp_tracking.main(["--planner", str(tmp_path / "none"), "--checkpoint", str(ckpt), "--data", str(held)])
 
 
-def test_nn_retrieves_the_nearest_training_frame_and_its_own_future(setup):
-    from agents.ldp_tracking import _retrieved_plan, retrieval_index
+def test_nn_tracks_the_retrieved_future_seeded_and_needs_its_index(setup):
+    from agents.retrieval import RetrievalAgent, retrieval_index
 
     root, ckpt, wm, held = setup
     agent = LDPAgent.load(root / "ldp", wm)
-    train_path = root / "train.h5"
-    index = retrieval_index(wm, agent, train_path)
-    own = load_demos(train_path, "wall", episodes=1, successful_only=False)[0]
-    # A training frame retrieves itself, so the plan is its own next H_a grid latents.
-    z = wm.encode(own.rgb[:1], own.proprio[:1])
-    plan = _retrieved_plan(agent, index, z).numpy()
-    fs = wm.frameskip
-    want = agent.features(wm.encode(own.rgb[fs:fs * (CFG.execute + 1):fs], own.proprio[fs:fs * (CFG.execute + 1):fs]))
-    # The index is built from the float16 token cache, the query from live float32 tokens.
-    np.testing.assert_allclose(plan, want.numpy(), rtol=0, atol=1e-2)
-    other = load_demos(train_path, "wall", successful_only=False)[1]
-    elsewhere = _retrieved_plan(agent, index, wm.encode(other.rgb[:1], other.proprio[:1])).numpy()
-    assert np.abs(elsewhere - plan).max() > 0.1
+    retriever = RetrievalAgent(agent, retrieval_index(wm, agent, root / "train.h5"))
     task = make_task("wall", image_size=16)
     demo = load_demos(held, "wall", episodes=1, successful_only=False)[0]
-    r = track_demo(task, wm, agent, demo, "nn", seed=1, index=index)
-    assert r == track_demo(task, wm, agent, demo, "nn", seed=1, index=index) and r["controller"] == "nn"
-    with pytest.raises(ValueError, match="needs index="):
+    r = track_demo(task, wm, agent, demo, "nn", seed=1, retriever=retriever)
+    assert r == track_demo(task, wm, agent, demo, "nn", seed=1, retriever=retriever) and r["controller"] == "nn"
+    with pytest.raises(ValueError, match="needs retriever="):
         track_demo(task, wm, agent, demo, "nn")
     with pytest.raises(ValueError, match="--index-data"):
         ldp_tracking.run(root / "ldp", ckpt, held, ["nn"], episodes=1, successful_only=False, progress=False)

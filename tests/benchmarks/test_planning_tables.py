@@ -103,6 +103,10 @@ def test_keys_separate_protocols_and_settings_and_every_planner_of_a_task_shares
                                                         "--protocol", "strict", "--methods", "tcwm",
                                                         "--no-ldp-goal"]))
     assert [c[2] for c in only] == ["ldp-nogoal", "random"]
+    nn = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0",
+                                                      "--protocol", "strict", "--methods", "tcwm", "--no-ldp-goal",
+                                                      "--ldp-nn"]))
+    assert [c[2] for c in nn] == ["ldp-nogoal", "nn", "random"]
 
 
 def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs, monkeypatch):
@@ -146,6 +150,11 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert curve.read_text().splitlines()[-1].startswith("5,")  # the planner's loss curve, kept with the rows
     rand = planning.run_row("wall", "strict", "random", "none", 0, args)
     assert rand["execute"] == 2 and rand["settings_id"] == r["settings_id"]  # same budget as LDP's
+    # The retrieval planner reuses the no-goal planner's IDM (no second training) under the same settings.
+    before = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    nn = planning.run_row("wall", "strict", "nn", "tcwm", 0, args)
+    assert nn["planner"] == "nn" and nn["settings_id"] == r["settings_id"] and nn["execute"] == 2
+    assert "goal_image=False" in nn["settings"] and sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == before
     # Another H_a is another row, evaluated with the planner already trained (H_a is not in its weights).
     ldp_dirs = sorted(p.name for p in (wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
     args1 = planning.parser().parse_args([*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs),

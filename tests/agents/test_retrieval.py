@@ -1,0 +1,82 @@
+"""agents.retrieval: the nearest-training-frame planner, on a tiny wall TC-WM + LDP, and `tcwm plan --planner nn`."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import build_ldp_with_heldout
+
+from agents.ldp import LDPAgent, LDPConfig
+from agents.ldp_tracking import load_demos
+from agents.plan_eval import PlanEvalConfig, run_plan_eval
+from agents.retrieval import RetrievalAgent, retrieval_index
+from tcwm_gym.cli import main
+
+CFG = LDPConfig(horizon=3, execute=2, diffusion_steps=4, planner_hidden=16, planner_depth=1, idm_hidden=16,
+                idm_depth=1, steps=20, batch_size=16)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    from tcwm_gym.world_model import load_world_model
+
+    ckpt, path, ldp_dir, other = build_ldp_with_heldout(tmp_path_factory.mktemp("retrieval"), CFG)
+    wm = load_world_model(ckpt)
+    return ckpt, path, ldp_dir, other, wm, LDPAgent.load(ldp_dir, wm)
+
+
+def test_a_training_frame_retrieves_its_own_future(setup):
+    _, path, _, _, wm, ldp = setup
+    agent = RetrievalAgent(ldp, retrieval_index(wm, ldp, path))
+    own = load_demos(path, "wall", successful_only=False)
+    z = wm.encode(own[0].rgb[:1], own[0].proprio[:1])
+    fs = wm.frameskip
+    want = ldp.features(wm.encode(own[0].rgb[fs:fs * (CFG.execute + 1):fs], own[0].proprio[fs:fs * (CFG.execute + 1):fs]))
+    # The index is built from the float16 token cache, the query from live float32 tokens.
+    np.testing.assert_allclose(agent.plan(z).numpy(), want.numpy(), rtol=0, atol=1e-2)
+    assert agent.index.now_idx[agent.nearest(z)] == 0  # the first frame of the first indexed episode
+    elsewhere = agent.plan(wm.encode(own[1].rgb[:1], own[1].proprio[:1])).numpy()
+    assert np.abs(elsewhere - agent.plan(z).numpy()).max() > 0.1
+
+
+def test_actions_are_bounded_split_into_env_steps_and_seeded(setup):
+    _, path, _, other, wm, ldp = setup
+    agent = RetrievalAgent(ldp, retrieval_index(wm, ldp, path))
+    held = load_demos(other, "wall", successful_only=False)[0]
+    z = wm.encode(held.rgb[:1], held.proprio[:1])
+    agent.reset(seed=5)
+    a = agent.env_actions(z, z_goal=None)
+    assert a.shape == (CFG.execute * wm.frameskip, wm.action_dim) and a.dtype == np.float32
+    assert np.abs(a).max() <= 1.0 and len(agent.plan_times) == 1
+    agent.reset(seed=5)
+    np.testing.assert_array_equal(agent.env_actions(z), a)
+    assert agent.plan_times and len(agent.plan_times) == 1  # reset restarts the timings
+
+
+def test_an_empty_index_is_refused(setup):
+    _, path, _, _, wm, ldp = setup
+    index = retrieval_index(wm, ldp, path)
+    empty = replace(index, now_idx=index.now_idx[:0], plan_idx=index.plan_idx[:0])
+    with pytest.raises(ValueError, match="no planner window"):
+        RetrievalAgent(ldp, empty)
+
+
+def test_plan_eval_runs_the_nn_planner_from_the_checkpoints_own_data(setup, tmp_path, capsys):
+    ckpt, path, ldp_dir, other, _, _ = setup
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="nn", ldp=str(ldp_dir), episodes=2, max_steps=8,
+                         max_replans=3, out=str(tmp_path / "nn"), strip_episodes=0)
+    s = run_plan_eval(cfg, progress=False)
+    assert s["planner"] == "nn" and s["episodes"] == 2 and s["time_per_plan_s"] > 0
+    again = run_plan_eval(replace(cfg, out=str(tmp_path / "again")), progress=False)
+    assert np.isclose(again["final_latent_distance"], s["final_latent_distance"])
+    # Another dataset to retrieve from is another plan (and another run fingerprint).
+    moved = run_plan_eval(replace(cfg, nn_data=str(other), out=str(tmp_path / "other")), progress=False)
+    assert moved["config"]["nn_data"] == str(other)
+    assert main(["plan", str(ckpt), "--planner", "nn", "--episodes", "1", "--out", str(tmp_path / "q")]) == 2
+    assert "--planner nn needs --ldp" in capsys.readouterr().err
+    assert main(["plan", str(ckpt), "--planner", "nn", "--ldp", str(ldp_dir), "--episodes", "1", "--max-steps", "4",
+                 "--max-replans", "2", "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["planner"] == "nn"
