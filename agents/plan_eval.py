@@ -87,6 +87,8 @@ class PlanEvalConfig:
     """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
     nn_data: str | None = None
     """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
+    nn_mode: Literal["frame", "demo"] = "frame"
+    """nn: the nearest frame of any demo at every plan, or one demo (nearest first frame) followed forward."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None
@@ -162,7 +164,7 @@ def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
     data, cache = (cfg.nn_data, None) if cfg.nn_data else (train.get("dataset"), train.get("cache"))
     if not data:
         raise ValueError("--planner nn needs --nn-data PATH: this checkpoint's header names no training dataset")
-    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache))
+    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode)
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
@@ -306,8 +308,9 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    if fields["nn_data"] is None:  # absent unless set, so logs written before the field still resume
-        del fields["nn_data"]
+    for key, default in (("nn_data", None), ("nn_mode", "frame")):
+        if fields[key] == default:  # absent unless set, so logs written before the field still resume
+            del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.
     return {**fields, "checkpoint_bytes": ckpt.stat().st_size if ckpt.is_file() else None,
             "checkpoint_header": _header_digest(ckpt) if ckpt.is_file() else None}

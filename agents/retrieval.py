@@ -7,20 +7,31 @@ every patch flattened and standardised for ``condition="patches"``). The nearest
 diffusion planner by a nearest-neighbour lookup; it uses the world model and the training data only,
 never the simulator. Like the LDP paper's planner it is not goal-conditioned: on a task whose demos
 all end in success (robosuite), following the nearest demo is the plan.
+
+Two lookups (``mode``):
+
+* ``frame``: the nearest frame among all training windows, at every plan. Successive plans may come
+  from different demos.
+* ``demo``: the demo whose *first* frame is nearest to the episode's first frame is chosen once per
+  episode (on robosuite the arm starts in one pose, so this matches the object's placement), and every
+  later plan is the nearest of that demo's frames at or after the previous match and at most
+  ``window`` frames ahead of it: the demo is followed forward, never backward.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
 from agents.common import as_single, split_frameskip
 
-__all__ = ["RetrievalAgent", "retrieval_index"]
+__all__ = ["MODES", "RetrievalAgent", "retrieval_index"]
+
+MODES: tuple[str, ...] = ("frame", "demo")
 
 
 def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None) -> Any:
@@ -47,19 +58,32 @@ class RetrievalAgent:
     Args:
         ldp: the trained :class:`~agents.ldp.LDPAgent` (its IDM, conditioning and ``H_a``).
         index: :func:`retrieval_index` of the data to retrieve from.
+        mode: ``frame`` or ``demo`` (module docstring).
+        window: ``demo``: env frames a plan may move ahead along the followed demo; ``None``: 4 plans' worth.
 
     Raises:
-        ValueError: an index with no planner window.
+        ValueError: an index with no planner window, an unknown mode or a window < 1.
     """
 
-    def __init__(self, ldp: Any, index: Any) -> None:
+    def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo"] = "frame",
+                 window: int | None = None) -> None:
         if len(index.now_idx) == 0:
             raise ValueError("the retrieval index holds no planner window; index a dataset with successful episodes")
-        self.ldp, self.index, self.wm = ldp, index, ldp.wm
+        if mode not in MODES:
+            raise ValueError(f"unknown retrieval mode {mode!r}; use one of {MODES}")
+        self.ldp, self.index, self.wm, self.mode = ldp, index, ldp.wm, mode
+        self.window = int(window if window is not None else 4 * ldp.config.execute * ldp.wm.frameskip)
+        if self.window < 1:
+            raise ValueError(f"window={self.window} must be >= 1 frame")
         self.plan_times: list[float] = []
         # Keys of the current frames, gathered once: the lookup is then one distance computation.
         keys = index.latents if index.cond is None else index.cond
         self._now = torch.as_tensor(keys[index.now_idx], dtype=torch.float32)
+        # A demo's windows are contiguous (one per frame, in time order); its last frame tells demos apart.
+        end = np.asarray(index.end_idx)
+        self._first = np.flatnonzero(np.r_[True, end[1:] != end[:-1]])
+        self._last = np.r_[self._first[1:], len(end)] - 1
+        self._match: int | None = None  # demo mode: the window matched by the previous plan
 
     @property
     def config(self) -> Any:
@@ -67,14 +91,30 @@ class RetrievalAgent:
         return self.ldp.config
 
     def reset(self, seed: int | None = None) -> None:
-        """Restart the IDM's sampling noise (and the timings) for a new episode."""
+        """Restart the IDM's sampling noise, the timings and (``demo``) the followed demo for a new episode."""
         self.ldp.reset(seed)
         self.plan_times = []
+        self._match = None
+
+    def _argmin(self, q: torch.Tensor, rows: np.ndarray) -> int:
+        return int(rows[int(torch.argmin(((self._now[torch.as_tensor(rows)] - q) ** 2).sum(dim=1)))])
 
     def nearest(self, z_now: Any) -> int:
-        """Index (into ``index.now_idx``) of the training window whose current frame is nearest to ``z_now``."""
+        """Index (into ``index.now_idx``) of the window retrieved for ``z_now`` (``demo``: and remember it)."""
         q = self.ldp.condition(as_single(z_now)).float().cpu()
-        return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
+        if self.mode == "frame":
+            return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
+        if self._match is None:  # the episode's first plan: the demo whose first frame is nearest
+            self._match = self._argmin(q, self._first)
+            return self._match
+        last = self._last[np.searchsorted(self._first, self._match, side="right") - 1]
+        self._match = self._argmin(q, np.arange(self._match, min(self._match + self.window, last) + 1))
+        return self._match
+
+    @property
+    def demo(self) -> int | None:
+        """``demo`` mode: position (among the index's demos) of the demo followed this episode."""
+        return None if self._match is None else int(np.searchsorted(self._first, self._match, side="right") - 1)
 
     def plan(self, z_now: Any) -> torch.Tensor:
         """The retrieved window's next ``H_a`` normalised planning latents ``(H_a, d')``."""

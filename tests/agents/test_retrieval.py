@@ -56,12 +56,46 @@ def test_actions_are_bounded_split_into_env_steps_and_seeded(setup):
     assert agent.plan_times and len(agent.plan_times) == 1  # reset restarts the timings
 
 
-def test_an_empty_index_is_refused(setup):
+def test_demo_mode_follows_one_demo_forward_within_its_window(setup):
+    _, path, _, _, wm, ldp = setup
+    index = retrieval_index(wm, ldp, path)
+    agent = RetrievalAgent(ldp, index, mode="demo", window=3)
+    demos = load_demos(path, "wall", successful_only=False)
+
+    def z(demo, t):
+        return wm.encode(demos[demo].rgb[t:t + 1], demos[demo].proprio[t:t + 1])
+
+    for k in (2, 1):  # the demo whose first frame is the episode's first frame, whichever it is
+        agent.reset(seed=0)
+        assert agent.demo is None
+        first = agent.nearest(z(k, 0))
+        assert agent.demo == k and index.now_idx[first] == index.now_idx[agent._first[k]]
+    # A frame far along the demo is out of a 3-frame window: each plan moves ahead 3 frames at most,
+    # and a past frame never takes it back.
+    a = agent.nearest(z(1, 20))
+    b = agent.nearest(z(1, 20))
+    assert first <= a <= first + 3 and a <= b <= a + 3 and agent.demo == 1
+    assert agent.nearest(z(1, 0)) == b
+    wide = RetrievalAgent(ldp, index, mode="demo", window=30)
+    wide.nearest(z(1, 0))
+    assert wide.nearest(z(1, 20)) == first + 20  # within reach, the frame itself
+    # Frames of another demo do not switch demos within an episode.
+    agent.nearest(z(3, 5))
+    assert agent.demo == 1
+    # The frame mode finds the same frame from anywhere.
+    assert index.now_idx[RetrievalAgent(ldp, index).nearest(z(1, 20))] == index.now_idx[agent._first[1]] + 20
+
+
+def test_refusals(setup):
     _, path, _, _, wm, ldp = setup
     index = retrieval_index(wm, ldp, path)
     empty = replace(index, now_idx=index.now_idx[:0], plan_idx=index.plan_idx[:0])
     with pytest.raises(ValueError, match="no planner window"):
         RetrievalAgent(ldp, empty)
+    with pytest.raises(ValueError, match="unknown retrieval mode"):
+        RetrievalAgent(ldp, index, mode="nearest")
+    with pytest.raises(ValueError, match="must be >= 1"):
+        RetrievalAgent(ldp, index, mode="demo", window=0)
 
 
 def test_plan_eval_runs_the_nn_planner_from_the_checkpoints_own_data(setup, tmp_path, capsys):
@@ -73,8 +107,9 @@ def test_plan_eval_runs_the_nn_planner_from_the_checkpoints_own_data(setup, tmp_
     again = run_plan_eval(replace(cfg, out=str(tmp_path / "again")), progress=False)
     assert np.isclose(again["final_latent_distance"], s["final_latent_distance"])
     # Another dataset to retrieve from is another plan (and another run fingerprint).
-    moved = run_plan_eval(replace(cfg, nn_data=str(other), out=str(tmp_path / "other")), progress=False)
-    assert moved["config"]["nn_data"] == str(other)
+    moved = run_plan_eval(replace(cfg, nn_data=str(other), nn_mode="demo", out=str(tmp_path / "other")),
+                          progress=False)
+    assert moved["config"]["nn_data"] == str(other) and moved["episodes"] == 2
     assert main(["plan", str(ckpt), "--planner", "nn", "--episodes", "1", "--out", str(tmp_path / "q")]) == 2
     assert "--planner nn needs --ldp" in capsys.readouterr().err
     assert main(["plan", str(ckpt), "--planner", "nn", "--ldp", str(ldp_dir), "--episodes", "1", "--max-steps", "4",
