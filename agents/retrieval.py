@@ -107,14 +107,17 @@ class RetrievalAgent:
         if self._match is None:  # the episode's first plan: the demo whose first frame is nearest
             self._match = self._argmin(q, self._first)
             return self._match
-        last = self._last[np.searchsorted(self._first, self._match, side="right") - 1]
+        last = self._last[self._demo_of(self._match)]
         self._match = self._argmin(q, np.arange(self._match, min(self._match + self.window, last) + 1))
         return self._match
+
+    def _demo_of(self, window: int) -> int:
+        return int(np.searchsorted(self._first, window, side="right") - 1)
 
     @property
     def demo(self) -> int | None:
         """``demo`` mode: position (among the index's demos) of the demo followed this episode."""
-        return None if self._match is None else int(np.searchsorted(self._first, self._match, side="right") - 1)
+        return None if self._match is None else self._demo_of(self._match)
 
     def plan(self, z_now: Any) -> torch.Tensor:
         """The retrieved window's next ``H_a`` normalised planning latents ``(H_a, d')``."""
