@@ -87,8 +87,9 @@ class PlanEvalConfig:
     """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
     nn_data: str | None = None
     """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
-    nn_mode: Literal["frame", "demo"] = "frame"
-    """nn: the nearest frame of any demo at every plan, or one demo (nearest first frame) followed forward."""
+    nn_mode: Literal["frame", "demo", "actions"] = "frame"
+    """nn: the nearest frame of any demo at every plan, or one demo followed forward, chosen by its first frame
+    (demo) or by the first actions a ridge map predicts from the episode's first frame (actions)."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None

@@ -8,14 +8,19 @@ diffusion planner by a nearest-neighbour lookup; it uses the world model and the
 never the simulator. Like the LDP paper's planner it is not goal-conditioned: on a task whose demos
 all end in success (robosuite), following the nearest demo is the plan.
 
-Two lookups (``mode``):
+Three lookups (``mode``):
 
 * ``frame``: the nearest frame among all training windows, at every plan. Successive plans may come
   from different demos.
 * ``demo``: the demo whose *first* frame is nearest to the episode's first frame is chosen once per
-  episode (on robosuite the arm starts in one pose, so this matches the object's placement), and every
-  later plan is the nearest of that demo's frames at or after the previous match and at most
-  ``window`` frames ahead of it: the demo is followed forward, never backward.
+  episode, and every later plan is the nearest of that demo's frames at or after the previous match and
+  at most ``window`` frames ahead of it: the demo is followed forward, never backward.
+* ``actions``: as ``demo``, but the demo is the one whose first ``match_actions`` env actions are nearest
+  to the actions a ridge map predicts from the episode's first frame. The map (first-frame conditioning
+  -> first actions) is fitted on the indexed demos, its regularisation chosen by leave-one-out error. Why:
+  a plain distance between first frames weighs every feature alike, and on Can the arm's start-pose noise
+  outweighs the few patches that show where the can is, though the latent holds the can's position (a
+  linear probe recovers it); the demos' own actions say which features matter for what to do.
 """
 
 from __future__ import annotations
@@ -31,7 +36,9 @@ from agents.common import as_single, split_frameskip
 
 __all__ = ["MODES", "RetrievalAgent", "retrieval_index"]
 
-MODES: tuple[str, ...] = ("frame", "demo")
+MODES: tuple[str, ...] = ("frame", "demo", "actions")
+RIDGE_GRID: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
+"""Regularisation strengths tried for the ``actions`` map (the lowest leave-one-out error wins)."""
 
 
 def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None) -> Any:
@@ -58,15 +65,17 @@ class RetrievalAgent:
     Args:
         ldp: the trained :class:`~agents.ldp.LDPAgent` (its IDM, conditioning and ``H_a``).
         index: :func:`retrieval_index` of the data to retrieve from.
-        mode: ``frame`` or ``demo`` (module docstring).
-        window: ``demo``: env frames a plan may move ahead along the followed demo; ``None``: 4 plans' worth.
+        mode: ``frame``, ``demo`` or ``actions`` (module docstring).
+        window: ``demo`` / ``actions``: env frames a plan may move ahead along the followed demo; ``None``: 4
+            plans' worth.
+        match_actions: ``actions``: env actions from a demo's start that choose it (capped at the shortest demo).
 
     Raises:
         ValueError: an index with no planner window, an unknown mode or a window < 1.
     """
 
-    def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo"] = "frame",
-                 window: int | None = None) -> None:
+    def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo", "actions"] = "frame",
+                 window: int | None = None, match_actions: int = 20) -> None:
         if len(index.now_idx) == 0:
             raise ValueError("the retrieval index holds no planner window; index a dataset with successful episodes")
         if mode not in MODES:
@@ -84,6 +93,36 @@ class RetrievalAgent:
         self._first = np.flatnonzero(np.r_[True, end[1:] != end[:-1]])
         self._last = np.r_[self._first[1:], len(end)] - 1
         self._match: int | None = None  # demo mode: the window matched by the previous plan
+        self.ridge: dict[str, Any] | None = self._fit_actions(match_actions) if mode == "actions" else None
+
+    def _fit_actions(self, count: int) -> dict[str, Any]:
+        """The ridge map from a demo's first-frame conditioning to its first ``count`` env actions."""
+        fs, idx = int(self.wm.frameskip), self.index
+        src = {int(a): k for k, a in enumerate(idx.pair_idx[:, 0])}  # a pair's first frame -> its actions row
+        starts = idx.now_idx[self._first]
+        lengths = idx.now_idx[self._last] - starts + 1
+        steps = max(1, min(count, int(lengths.min())) // fs)  # model steps, each fs env actions
+        try:
+            y = np.stack([np.concatenate([idx.actions[src[int(s0) + fs * k]] for k in range(steps)])
+                          for s0 in starts])
+        except KeyError as err:  # an index built with the IDM on other episodes than the planner's
+            raise ValueError("the actions lookup needs the IDM pairs of every indexed demo") from err
+        x = self._now[self._first].double()
+        y_t = torch.as_tensor(y, dtype=torch.float64)
+        mu_x, mu_y = x.mean(0), y_t.mean(0)
+        xc, yc = x - mu_x, y_t - mu_y
+        gram = xc @ xc.T  # dual form: more features (N x d) than demos
+        best = None
+        for lam in RIDGE_GRID:
+            inv = torch.linalg.inv(gram + lam * torch.eye(len(gram), dtype=gram.dtype))
+            hat = gram @ inv
+            loo = (yc - hat @ yc) / (1.0 - torch.diagonal(hat))[:, None]  # leave-one-out residuals
+            err = float((loo ** 2).sum(1).mean())
+            if best is None or err < best[0]:
+                best = (err, lam, xc.T @ (inv @ yc))
+        err, lam, w = best
+        return {"lam": lam, "loo_mse": err / y.shape[1], "weights": w.float(), "mu_x": mu_x.float(),
+                "mu_y": mu_y.float(), "targets": y_t.float(), "actions": steps * fs}
 
     @property
     def config(self) -> Any:
@@ -104,6 +143,11 @@ class RetrievalAgent:
         q = self.ldp.condition(as_single(z_now)).float().cpu()
         if self.mode == "frame":
             return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
+        if self._match is None and self.ridge is not None:  # the demo whose first actions are as predicted
+            r = self.ridge
+            pred = (q - r["mu_x"]) @ r["weights"] + r["mu_y"]
+            self._match = int(self._first[int(torch.argmin(((r["targets"] - pred) ** 2).sum(dim=1)))])
+            return self._match
         if self._match is None:  # the episode's first plan: the demo whose first frame is nearest
             self._match = self._argmin(q, self._first)
             return self._match

@@ -12,9 +12,10 @@ protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
 
 * ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
   goal-conditioned, so it runs with and without the goal image) on each world model;
-* ``nn`` / ``nn-demo`` with ``--ldp-nn frame demo`` (LDP tasks): the no-goal LDP's inverse dynamics
-  tracking the next latents of the nearest training frame, or of one training demo chosen by its first
-  frame and followed forward (:mod:`agents.retrieval`), model and data only;
+* ``nn`` / ``nn-demo`` / ``nn-actions`` with ``--ldp-nn frame demo actions`` (LDP tasks): the no-goal
+  LDP's inverse dynamics tracking the next latents of the nearest training frame, or of one training
+  demo followed forward, chosen by its first frame or by the first actions predicted from the
+  episode's first frame (:mod:`agents.retrieval`), model and data only;
 * ``waypoint`` with ``--waypoint`` (CEM tasks): the same CEM aimed at waypoints among the
   training data's latents (:mod:`agents.waypoints`), model and dataset only;
 * ``random``: uniform random actions under the same budget, with the model seed as its own
@@ -186,8 +187,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
 
 
 def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args: argparse.Namespace) -> dict:
-    """One benchmark row: ``planner`` (cem, waypoint, ldp, ldp-nogoal, nn, nn-demo, random, oracle) on ``task``
-    for model seed ``seed``."""
+    """One benchmark row: ``planner`` (cem, waypoint, ldp, ldp-nogoal, nn, nn-demo, nn-actions, random, oracle)
+    on ``task`` for model seed ``seed``."""
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
     from agents.protocols import GOAL_H
 
@@ -210,7 +211,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if planner.startswith("ldp") else
                          "nn" if retrieval else planner, protocol=protocol,
                          nn_data=str(data) if retrieval and data is not None else None,
-                         nn_mode="demo" if planner == "nn-demo" else "frame",
+                         nn_mode=planner[3:] if planner.startswith("nn-") else "frame",
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
@@ -269,7 +270,7 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
             [p for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on] + \
-            [{"frame": "nn", "demo": "nn-demo"}[m] for m in args.ldp_nn]
+            ["nn" if m == "frame" else f"nn-{m}" for m in args.ldp_nn]
         for task in tasks:
             for protocol in args.protocol:
                 for seed in args.seeds:
@@ -314,9 +315,10 @@ def parser() -> argparse.ArgumentParser:
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",
                    help="skip the goal-conditioned LDP run")
-    p.add_argument("--ldp-nn", nargs="+", default=[], choices=["frame", "demo"],
+    p.add_argument("--ldp-nn", nargs="+", default=[], choices=["frame", "demo", "actions"],
                    help="also the retrieval planner: the no-goal LDP's IDM tracking the future of the nearest "
-                        "training frame (frame: rows `nn`) or of one demo followed forward (demo: `nn-demo`); "
+                        "training frame (frame: rows `nn`) or of one demo followed forward, chosen by its first "
+                        "frame (demo: `nn-demo`) or by predicted first actions (actions: `nn-actions`); "
                         "agents/retrieval.py")
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")

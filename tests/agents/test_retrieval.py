@@ -86,6 +86,30 @@ def test_demo_mode_follows_one_demo_forward_within_its_window(setup):
     assert index.now_idx[RetrievalAgent(ldp, index).nearest(z(1, 20))] == index.now_idx[agent._first[1]] + 20
 
 
+def test_actions_mode_chooses_the_demo_whose_first_actions_are_predicted(setup):
+    from agents.retrieval import RIDGE_GRID
+
+    _, path, _, _, wm, ldp = setup
+    index = retrieval_index(wm, ldp, path)
+    agent = RetrievalAgent(ldp, index, mode="actions", match_actions=7)
+    r = agent.ridge
+    # 7 env actions round down to whole model steps; the strength is one of the grid's.
+    assert r["actions"] == 7 // wm.frameskip * wm.frameskip and r["lam"] in RIDGE_GRID
+    assert r["targets"].shape == (5, r["actions"] * wm.action_dim)
+    demos = load_demos(path, "wall", successful_only=False)
+    np.testing.assert_allclose(r["targets"][2].numpy(), demos[2].actions[: r["actions"]].reshape(-1), atol=1e-6)
+    chosen = []
+    for k in range(5):
+        agent.reset(seed=0)
+        agent.nearest(wm.encode(demos[k].rgb[:1], demos[k].proprio[:1]))
+        chosen.append(agent.demo)
+    # The map is fitted on these demos: from its own first frame, each training demo chooses itself.
+    assert chosen == [0, 1, 2, 3, 4]
+    # Later plans follow the chosen demo forward, as in demo mode.
+    assert agent.nearest(wm.encode(demos[4].rgb[3:4], demos[4].proprio[3:4])) >= agent._first[4]
+    assert RetrievalAgent(ldp, index).ridge is None
+
+
 def test_refusals(setup):
     _, path, _, _, wm, ldp = setup
     index = retrieval_index(wm, ldp, path)
