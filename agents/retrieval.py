@@ -26,6 +26,7 @@ Three lookups (``mode``):
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -34,7 +35,7 @@ import torch
 
 from agents.common import as_single, split_frameskip
 
-__all__ = ["MODES", "RetrievalAgent", "retrieval_index"]
+__all__ = ["MODES", "RetrievalAgent", "RidgeFit", "retrieval_index", "ridge_fit"]
 
 MODES: tuple[str, ...] = ("frame", "demo", "actions")
 RIDGE_GRID: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
@@ -57,6 +58,44 @@ def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None)
 
     return build_ldp_data(wm, dataset, cache, agent.dims, agent.config.horizon, condition=agent.config.condition,
                           norms=(agent.latent_norm, agent.cond_norm))
+
+
+@dataclass(frozen=True)
+class RidgeFit:
+    """A ridge regression ``y ~ (x - mu_x) @ weights + mu_y`` with its strength chosen by leave-one-out error."""
+
+    lam: float
+    """The chosen strength (of :data:`RIDGE_GRID`)."""
+    loo_mse: float
+    """Its leave-one-out squared error per output."""
+    weights: torch.Tensor
+    mu_x: torch.Tensor
+    mu_y: torch.Tensor
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """Predictions for rows ``x`` ``(n, D)`` -> ``(n, K)``."""
+        return (torch.as_tensor(x, dtype=torch.float32) - self.mu_x) @ self.weights + self.mu_y
+
+
+def ridge_fit(x: torch.Tensor, y: torch.Tensor, grid: tuple[float, ...] = RIDGE_GRID) -> RidgeFit:
+    """Ridge regression of ``y`` ``(n, K)`` on ``x`` ``(n, D)``, its strength the lowest leave-one-out error of ``grid``.
+
+    Solved in the dual (an ``n x n`` system), since the rows are demos and the features many more.
+    """
+    x, y = torch.as_tensor(x, dtype=torch.float64), torch.as_tensor(y, dtype=torch.float64)
+    mu_x, mu_y = x.mean(0), y.mean(0)
+    xc, yc = x - mu_x, y - mu_y
+    gram = xc @ xc.T
+    best = None
+    for lam in grid:
+        inv = torch.linalg.inv(gram + lam * torch.eye(len(gram), dtype=gram.dtype))
+        hat = gram @ inv
+        loo = (yc - hat @ yc) / (1.0 - torch.diagonal(hat))[:, None]  # leave-one-out residuals, in closed form
+        err = float((loo ** 2).mean())
+        if best is None or err < best[0]:
+            best = (err, lam, xc.T @ (inv @ yc))
+    err, lam, w = best
+    return RidgeFit(float(lam), err, w.float(), mu_x.float(), mu_y.float())
 
 
 class RetrievalAgent:
@@ -107,22 +146,9 @@ class RetrievalAgent:
                           for s0 in starts])
         except KeyError as err:  # an index built with the IDM on other episodes than the planner's
             raise ValueError("the actions lookup needs the IDM pairs of every indexed demo") from err
-        x = self._now[self._first].double()
-        y_t = torch.as_tensor(y, dtype=torch.float64)
-        mu_x, mu_y = x.mean(0), y_t.mean(0)
-        xc, yc = x - mu_x, y_t - mu_y
-        gram = xc @ xc.T  # dual form: more features (N x d) than demos
-        best = None
-        for lam in RIDGE_GRID:
-            inv = torch.linalg.inv(gram + lam * torch.eye(len(gram), dtype=gram.dtype))
-            hat = gram @ inv
-            loo = (yc - hat @ yc) / (1.0 - torch.diagonal(hat))[:, None]  # leave-one-out residuals
-            err = float((loo ** 2).sum(1).mean())
-            if best is None or err < best[0]:
-                best = (err, lam, xc.T @ (inv @ yc))
-        err, lam, w = best
-        return {"lam": lam, "loo_mse": err / y.shape[1], "weights": w.float(), "mu_x": mu_x.float(),
-                "mu_y": mu_y.float(), "targets": y_t.float(), "actions": steps * fs}
+        targets = torch.as_tensor(y, dtype=torch.float32)
+        fit = ridge_fit(self._now[self._first], targets)
+        return {"lam": fit.lam, "loo_mse": fit.loo_mse, "fit": fit, "targets": targets, "actions": steps * fs}
 
     @property
     def config(self) -> Any:
@@ -144,9 +170,8 @@ class RetrievalAgent:
         if self.mode == "frame":
             return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
         if self._match is None and self.ridge is not None:  # the demo whose first actions are as predicted
-            r = self.ridge
-            pred = (q - r["mu_x"]) @ r["weights"] + r["mu_y"]
-            self._match = int(self._first[int(torch.argmin(((r["targets"] - pred) ** 2).sum(dim=1)))])
+            pred = self.ridge["fit"].predict(q[None])[0]
+            self._match = int(self._first[int(torch.argmin(((self.ridge["targets"] - pred) ** 2).sum(dim=1)))])
             return self._match
         if self._match is None:  # the episode's first plan: the demo whose first frame is nearest
             self._match = self._argmin(q, self._first)

@@ -139,3 +139,20 @@ def test_plan_eval_runs_the_nn_planner_from_the_checkpoints_own_data(setup, tmp_
     assert main(["plan", str(ckpt), "--planner", "nn", "--ldp", str(ldp_dir), "--episodes", "1", "--max-steps", "4",
                  "--max-replans", "2", "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["planner"] == "nn"
+
+
+def test_ridge_fit_recovers_a_linear_map_and_picks_its_strength_by_leave_one_out():
+    import torch
+
+    from agents.retrieval import ridge_fit
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(40, 6, generator=g)
+    w, b = torch.randn(6, 3, generator=g), torch.randn(3, generator=g)
+    fit = ridge_fit(x, x @ w + b, grid=(1e-6, 10.0, 1000.0))
+    assert fit.lam == 1e-6 and fit.loo_mse < 1e-8  # noiseless data: the weakest strength wins
+    new = torch.randn(5, 6, generator=g)
+    np.testing.assert_allclose(fit.predict(new).numpy(), (new @ w + b).numpy(), atol=1e-3)
+    # Pure noise: strong shrinkage predicts held-out rows better, and leave-one-out finds it.
+    noise = ridge_fit(x, torch.randn(40, 3, generator=g), grid=(1e-6, 1000.0))
+    assert noise.lam == 1000.0
