@@ -87,9 +87,10 @@ class PlanEvalConfig:
     """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
     nn_data: str | None = None
     """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
-    nn_mode: Literal["frame", "demo", "actions"] = "frame"
+    nn_mode: Literal["frame", "demo", "actions", "probe"] = "frame"
     """nn: the nearest frame of any demo at every plan, or one demo followed forward, chosen by its first frame
-    (demo) or by the first actions a ridge map predicts from the episode's first frame (actions)."""
+    (demo), by the first actions (actions) or the recorded object position (probe) a ridge map predicts from
+    the episode's first frame."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None
@@ -165,7 +166,17 @@ def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
     data, cache = (cfg.nn_data, None) if cfg.nn_data else (train.get("dataset"), train.get("cache"))
     if not data:
         raise ValueError("--planner nn needs --nn-data PATH: this checkpoint's header names no training dataset")
-    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode)
+    labels = None
+    if cfg.nn_mode == "probe":  # the demos' recorded object positions, decoded once from the dataset's states
+        from agents.retrieval import first_object_positions
+        from tcwm_gym.tasks import make_task
+
+        task = make_task(wm.task, image_size=int(wm.header.get("image_size", 128)))
+        try:
+            labels = first_object_positions(task, data)
+        finally:
+            task.close()
+    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode, labels=labels)
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:

@@ -21,6 +21,10 @@ Three lookups (``mode``):
   a plain distance between first frames weighs every feature alike, and on Can the arm's start-pose noise
   outweighs the few patches that show where the can is, though the latent holds the can's position (a
   linear probe recovers it); the demos' own actions say which features matter for what to do.
+* ``probe``: as ``demo``, but the demo is the one whose recorded object position (``labels``, one row per
+  indexed demo: the object's position at its first state, read from the dataset) is nearest to the
+  position a ridge map predicts from the episode's first frame. It learns the lookup from privileged
+  labels of the training data (as the proprio alignment does); at plan time it sees only the latent.
 """
 
 from __future__ import annotations
@@ -35,9 +39,9 @@ import torch
 
 from agents.common import as_single, split_frameskip
 
-__all__ = ["MODES", "RetrievalAgent", "RidgeFit", "retrieval_index", "ridge_fit"]
+__all__ = ["MODES", "RetrievalAgent", "RidgeFit", "first_object_positions", "retrieval_index", "ridge_fit"]
 
-MODES: tuple[str, ...] = ("frame", "demo", "actions")
+MODES: tuple[str, ...] = ("frame", "demo", "actions", "probe")
 RIDGE_GRID: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
 """Regularisation strengths tried for the ``actions`` map (the lowest leave-one-out error wins)."""
 
@@ -58,6 +62,31 @@ def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None)
 
     return build_ldp_data(wm, dataset, cache, agent.dims, agent.config.horizon, condition=agent.config.condition,
                           norms=(agent.latent_norm, agent.cond_norm))
+
+
+def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
+    """The object's position at the first state of each episode :func:`retrieval_index` indexes ``(n, 3)``.
+
+    Read from the dataset's recorded states (restored into ``task`` to decode them), offline; the
+    ``probe`` lookup's labels.
+
+    Raises:
+        ValueError: a task without an object position (robosuite tasks have one).
+    """
+    from agents.ldp_data import select_episodes
+    from tcwm_gym.data import OfflineDataset
+
+    if not hasattr(task, "object_pos"):
+        raise ValueError(f"the probe lookup needs an object position; task {type(task).__name__} has none "
+                         "(use --nn-mode actions)")
+    out = []
+    with OfflineDataset(Path(dataset)) as ds:
+        for i in select_episodes(ds)[0]:
+            state = ds.episode(int(i), keys=("states",))["states"][0]
+            task.reset(seed=int(ds.episode_attrs(int(i))["seed"]))
+            task.set_state(np.asarray(state, np.float64))
+            out.append(np.asarray(task.object_pos(), np.float64)[:3].copy())
+    return np.stack(out)
 
 
 @dataclass(frozen=True)
@@ -108,13 +137,15 @@ class RetrievalAgent:
         window: ``demo`` / ``actions``: env frames a plan may move ahead along the followed demo; ``None``: 4
             plans' worth.
         match_actions: ``actions``: env actions from a demo's start that choose it (capped at the shortest demo).
+        labels: ``probe``: a label row per indexed demo, in index order (e.g. :func:`first_object_positions`).
 
     Raises:
-        ValueError: an index with no planner window, an unknown mode or a window < 1.
+        ValueError: an index with no planner window, an unknown mode, a window < 1, or ``probe`` labels missing or
+            not one row per indexed demo.
     """
 
-    def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo", "actions"] = "frame",
-                 window: int | None = None, match_actions: int = 20) -> None:
+    def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo", "actions", "probe"] = "frame",
+                 window: int | None = None, match_actions: int = 20, labels: np.ndarray | None = None) -> None:
         if len(index.now_idx) == 0:
             raise ValueError("the retrieval index holds no planner window; index a dataset with successful episodes")
         if mode not in MODES:
@@ -132,7 +163,16 @@ class RetrievalAgent:
         self._first = np.flatnonzero(np.r_[True, end[1:] != end[:-1]])
         self._last = np.r_[self._first[1:], len(end)] - 1
         self._match: int | None = None  # demo mode: the window matched by the previous plan
-        self.ridge: dict[str, Any] | None = self._fit_actions(match_actions) if mode == "actions" else None
+        self.ridge: dict[str, Any] | None = None
+        if mode == "actions":
+            self.ridge = self._fit_actions(match_actions)
+        elif mode == "probe":
+            if labels is None or len(labels) != len(self._first):
+                raise ValueError(f"mode='probe' needs labels, one row per indexed demo ({len(self._first)}); got "
+                                 f"{None if labels is None else len(labels)}")
+            targets = torch.as_tensor(np.asarray(labels, np.float32).reshape(len(labels), -1))
+            fit = ridge_fit(self._now[self._first], targets)
+            self.ridge = {"lam": fit.lam, "loo_mse": fit.loo_mse, "fit": fit, "targets": targets}
 
     def _fit_actions(self, count: int) -> dict[str, Any]:
         """The ridge map from a demo's first-frame conditioning to its first ``count`` env actions."""
@@ -169,7 +209,7 @@ class RetrievalAgent:
         q = self.ldp.condition(as_single(z_now)).float().cpu()
         if self.mode == "frame":
             return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
-        if self._match is None and self.ridge is not None:  # the demo whose first actions are as predicted
+        if self._match is None and self.ridge is not None:  # the demo whose actions / labels are as predicted
             pred = self.ridge["fit"].predict(q[None])[0]
             self._match = int(self._first[int(torch.argmin(((self.ridge["targets"] - pred) ** 2).sum(dim=1)))])
             return self._match

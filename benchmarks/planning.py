@@ -12,10 +12,11 @@ protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
 
 * ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
   goal-conditioned, so it runs with and without the goal image) on each world model;
-* ``nn`` / ``nn-demo`` / ``nn-actions`` with ``--ldp-nn frame demo actions`` (LDP tasks): the no-goal
-  LDP's inverse dynamics tracking the next latents of the nearest training frame, or of one training
-  demo followed forward, chosen by its first frame or by the first actions predicted from the
-  episode's first frame (:mod:`agents.retrieval`), model and data only;
+* ``nn`` / ``nn-demo`` / ``nn-actions`` / ``nn-probe`` with ``--ldp-nn frame demo actions probe`` (LDP
+  tasks): the no-goal LDP's inverse dynamics tracking the next latents of the nearest training frame,
+  or of one training demo followed forward, chosen by its first frame, by the first actions or by the
+  object position (learnt from the demos' recorded states) predicted from the episode's first frame
+  (:mod:`agents.retrieval`), model and data only;
 * ``waypoint`` with ``--waypoint`` (CEM tasks): the same CEM aimed at waypoints among the
   training data's latents (:mod:`agents.waypoints`), model and dataset only;
 * ``random``: uniform random actions under the same budget, with the model seed as its own
@@ -187,8 +188,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
 
 
 def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args: argparse.Namespace) -> dict:
-    """One benchmark row: ``planner`` (cem, waypoint, ldp, ldp-nogoal, nn, nn-demo, nn-actions, random, oracle)
-    on ``task`` for model seed ``seed``."""
+    """One benchmark row: ``planner`` (cem, waypoint, ldp, ldp-nogoal, nn, nn-demo, nn-actions, nn-probe, random,
+    oracle) on ``task`` for model seed ``seed``."""
     from agents.plan_eval import PlanEvalConfig, run_plan_eval
     from agents.protocols import GOAL_H
 
@@ -315,10 +316,12 @@ def parser() -> argparse.ArgumentParser:
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",
                    help="skip the goal-conditioned LDP run")
-    p.add_argument("--ldp-nn", nargs="+", default=[], choices=["frame", "demo", "actions"],
+    p.add_argument("--ldp-nn", nargs="+", default=[], choices=["frame", "demo", "actions", "probe"],
                    help="also the retrieval planner: the no-goal LDP's IDM tracking the future of the nearest "
                         "training frame (frame: rows `nn`) or of one demo followed forward, chosen by its first "
-                        "frame (demo: `nn-demo`) or by predicted first actions (actions: `nn-actions`); "
+                        "frame (demo: `nn-demo`), by predicted first actions (actions: `nn-actions`) or by the "
+                        "object position predicted from it, learnt from the demos' recorded states (probe: "
+                        "`nn-probe`); "
                         "agents/retrieval.py")
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")

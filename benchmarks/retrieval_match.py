@@ -11,9 +11,10 @@ lies where the episode's object lies. For the first frames of held-out demos (an
 seed; shared episode seeds are refused) this benchmark measures the distance (m, in the table's
 plane) between the held-out object and the chosen demo's, beside two references: ``best`` (the demo
 with the nearest object: what any lookup could do with these demos) and ``random`` (the mean over
-all demos: chance). It also fits ``probe``, a ridge map from the same first-frame conditioning to the
-object's position (on the indexed demos, leave-one-out strength), and scores it on the held-out
-starts: whether the latent holds the object's position at all. Object positions come from the
+all demos: chance). It also fits ``position_fit``, a ridge map from the same first-frame conditioning to
+the object's position (on the indexed demos, leave-one-out strength), and scores it on the held-out
+starts: whether the latent holds the object's position at all (the ``probe`` lookup chooses its demo
+with that map). Object positions come from the
 datasets' recorded states and are used for this check only, never by a planner. Tasks without an
 object (Wall, PointMaze) use the agent's position. One kept row per (planner, data, mode):
 ``results/retrieval_match.{csv,md}``.
@@ -31,7 +32,7 @@ import numpy as np
 from benchmarks.common import keep_row, kept_rows, stamp, write_results
 
 NAME = "retrieval_match"
-MODES = ("demo", "actions")
+MODES = ("demo", "actions", "probe")
 
 
 def positions(task: Any, demos: list[Any]) -> np.ndarray:
@@ -68,7 +69,7 @@ def run(planner: Path, checkpoint: Path, index_data: Path, data: Path, modes: li
 
     from agents.ldp import LDPAgent
     from agents.ldp_tracking import load_demos
-    from agents.retrieval import RetrievalAgent, retrieval_index
+    from agents.retrieval import RetrievalAgent, first_object_positions, retrieval_index
     from benchmarks.ldp_heldout import episode_seeds
     from tcwm_gym.tasks import make_task
     from tcwm_gym.world_model import load_world_model
@@ -86,6 +87,7 @@ def run(planner: Path, checkpoint: Path, index_data: Path, data: Path, modes: li
         train = [d for d, keep in zip(train, _indexed(index_data)) if keep]
         held = load_demos(data, wm.task, episodes, successful_only=False)
         p_train, p_held = positions(task, train), positions(task, held)
+        labels = first_object_positions(task, index_data) if "probe" in modes else None
     finally:
         task.close()
     z_held = [wm.encode(d.rgb[:1], d.proprio[:1]) for d in held]
@@ -96,7 +98,7 @@ def run(planner: Path, checkpoint: Path, index_data: Path, data: Path, modes: li
     rows = [{**base, "mode": "best", "object_m_mean": dist.min(1).mean(), "object_m_median": np.median(dist.min(1))},
             {**base, "mode": "random", "object_m_mean": dist.mean(), "object_m_median": np.median(dist.mean(1))}]
     for mode in modes:
-        agent = RetrievalAgent(ldp, index, mode=mode)
+        agent = RetrievalAgent(ldp, index, mode=mode, labels=labels)
         chosen = []
         for z in z_held:
             agent.reset(seed=0)
@@ -108,7 +110,7 @@ def run(planner: Path, checkpoint: Path, index_data: Path, data: Path, modes: li
                      "same_as_best": float(np.mean(np.asarray(chosen) == dist.argmin(1))), **extra})
     keys_train = agent_keys(ldp, index, [wm.encode(d.rgb[:1], d.proprio[:1]) for d in train])
     r2, err, lam = probe_r2(keys_train, p_train, agent_keys(ldp, index, z_held), p_held)
-    rows.append({**base, "mode": "probe", "object_m_mean": err, "probe_r2": r2, "ridge_lam": lam})
+    rows.append({**base, "mode": "position_fit", "object_m_mean": err, "probe_r2": r2, "ridge_lam": lam})
     for r in rows:
         r.update(common)
         keep_row(NAME, f"{planner.name}-{data.stem}-{r['mode']}", r)
@@ -140,8 +142,8 @@ def write_tables() -> None:
     write_results(NAME, kept_rows(NAME), "Retrieval planner: the chosen demo's object against the held-out start's",
                   notes="object_m: distance in the plane between the held-out start's object and the chosen training "
                         "demo's, at their first states. best: the demo with the nearest object (the floor for these "
-                        "demos); random: the mean over all demos (chance); demo / actions: agents.retrieval's lookups; "
-                        "probe: a ridge map from the first-frame conditioning to the object position, fitted on the "
+                        "demos); random: the mean over all demos (chance); demo / actions / probe: agents.retrieval's "
+                        "lookups; position_fit: a ridge map from the first-frame conditioning to the object position, fitted on the "
                         "indexed demos and scored on the held-out starts (its error and R²). Positions come from the "
                         "recorded states, for this check only.",
                   columns=["task", "planner", "index_data", "data", "demos", "episodes", "mode", "object_m_mean",

@@ -110,6 +110,28 @@ def test_actions_mode_chooses_the_demo_whose_first_actions_are_predicted(setup):
     assert RetrievalAgent(ldp, index).ridge is None
 
 
+def test_probe_mode_chooses_the_demo_whose_label_is_predicted(setup):
+    from agents.retrieval import first_object_positions
+    from tcwm_gym.tasks import make_task
+
+    _, path, _, _, wm, ldp = setup
+    index = retrieval_index(wm, ldp, path)
+    demos = load_demos(path, "wall", successful_only=False)
+    labels = np.stack([d.states[0][:2] for d in demos])  # the dot's start: a label per indexed demo
+    agent = RetrievalAgent(ldp, index, mode="probe", labels=labels)
+    assert agent.ridge["targets"].shape == (5, 2)
+    chosen = []
+    for d in demos:
+        agent.reset(seed=0)
+        agent.nearest(wm.encode(d.rgb[:1], d.proprio[:1]))
+        chosen.append(agent.demo)
+    assert chosen == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="one row per indexed demo"):
+        RetrievalAgent(ldp, index, mode="probe", labels=labels[:3])
+    with pytest.raises(ValueError, match="needs an object position"):
+        first_object_positions(make_task("wall", image_size=16), path)
+
+
 def test_refusals(setup):
     _, path, _, _, wm, ldp = setup
     index = retrieval_index(wm, ldp, path)

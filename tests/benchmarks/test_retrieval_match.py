@@ -17,13 +17,13 @@ def test_rows_bound_each_lookup_between_the_best_demo_and_chance(tmp_path, monke
     monkeypatch.setattr(common, "RESULTS", tmp_path / "results")
     ckpt, path, ldp_dir, other = build_ldp_with_heldout(tmp_path, CFG)
     rows = {r["mode"]: r for r in retrieval_match.run(ldp_dir, ckpt, path, other, ["demo", "actions"], episodes=3)}
-    assert set(rows) == {"best", "random", "demo", "actions", "probe"}
+    assert set(rows) == {"best", "random", "demo", "actions", "position_fit"}
     assert all(r["episodes"] == 3 and r["demos"] == 5 for r in rows.values())
     for mode in ("demo", "actions"):
         assert rows["best"]["object_m_mean"] <= rows[mode]["object_m_mean"] + 1e-12
         assert 0.0 <= rows[mode]["same_as_best"] <= 1.0
     assert "ridge_lam" in rows["actions"] and "ridge_lam" not in rows["demo"]
-    assert np.isfinite(rows["probe"]["probe_r2"]) and rows["probe"]["object_m_mean"] >= 0
+    assert np.isfinite(rows["position_fit"]["probe_r2"]) and rows["position_fit"]["object_m_mean"] >= 0
     retrieval_match.write_tables()
     md = (tmp_path / "results" / "retrieval_match.md").read_text()
     assert md.count("| wall |") == 5
