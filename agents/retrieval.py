@@ -65,7 +65,8 @@ def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None)
 
 
 def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
-    """The object's position at the first state of each episode :func:`retrieval_index` indexes ``(n, 3)``.
+    """The object's position at the first state of each episode :func:`retrieval_index` indexes ``(n, 3)``;
+    with its handle's beside it where the task has one (Square) ``(n, 6)``.
 
     Read from the dataset's recorded states (restored into ``task`` to decode them), offline; the
     ``probe`` lookup's labels.
@@ -85,7 +86,10 @@ def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
             state = ds.episode(int(i), keys=("states",))["states"][0]
             task.reset(seed=int(ds.episode_attrs(int(i))["seed"]))
             task.set_state(np.asarray(state, np.float64))
-            out.append(np.asarray(task.object_pos(), np.float64)[:3].copy())
+            pos = [np.asarray(task.object_pos(), np.float64)[:3]]
+            if hasattr(task, "handle_pos"):  # Square's nut is grasped at its handle, which its yaw moves
+                pos.append(np.asarray(task.handle_pos(), np.float64)[:3])
+            out.append(np.concatenate(pos))
     return np.stack(out)
 
 
