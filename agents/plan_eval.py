@@ -1,4 +1,4 @@
-"""The goal-reaching evaluation behind ``tcwm plan``: two named protocols, seven planners.
+"""The goal-reaching evaluation behind ``tcwm plan``: two named protocols, six planners.
 
 ``--protocol`` (:mod:`agents.protocols`) fixes where starts and goals come from, the CEM
 and MPC settings, the step budget, when success is tested and whether CEM may check its
