@@ -43,7 +43,7 @@ __all__ = ["MODES", "RetrievalAgent", "RidgeFit", "first_object_positions", "ret
 
 MODES: tuple[str, ...] = ("frame", "demo", "actions", "probe")
 RIDGE_GRID: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
-"""Regularisation strengths tried for the ``actions`` map (the lowest leave-one-out error wins)."""
+"""Regularisation strengths tried for the ``actions`` and ``probe`` maps (the lowest leave-one-out error wins)."""
 
 
 def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None) -> Any:
