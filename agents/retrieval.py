@@ -174,9 +174,12 @@ class RetrievalAgent:
             if labels is None or len(labels) != len(self._first):
                 raise ValueError(f"mode='probe' needs labels, one row per indexed demo ({len(self._first)}); got "
                                  f"{None if labels is None else len(labels)}")
-            targets = torch.as_tensor(np.asarray(labels, np.float32).reshape(len(labels), -1))
-            fit = ridge_fit(self._now[self._first], targets)
-            self.ridge = {"lam": fit.lam, "loo_mse": fit.loo_mse, "fit": fit, "targets": targets}
+            self.ridge = self._fit(torch.as_tensor(np.asarray(labels, np.float32).reshape(len(labels), -1)))
+
+    def _fit(self, targets: torch.Tensor, **extra: Any) -> dict[str, Any]:
+        """The ridge map from each demo's first-frame conditioning to its ``targets`` row, and the targets."""
+        fit = ridge_fit(self._now[self._first], targets)
+        return {"lam": fit.lam, "loo_mse": fit.loo_mse, "fit": fit, "targets": targets, **extra}
 
     def _fit_actions(self, count: int) -> dict[str, Any]:
         """The ridge map from a demo's first-frame conditioning to its first ``count`` env actions."""
@@ -190,9 +193,7 @@ class RetrievalAgent:
                           for s0 in starts])
         except KeyError as err:  # an index built with the IDM on other episodes than the planner's
             raise ValueError("the actions lookup needs the IDM pairs of every indexed demo") from err
-        targets = torch.as_tensor(y, dtype=torch.float32)
-        fit = ridge_fit(self._now[self._first], targets)
-        return {"lam": fit.lam, "loo_mse": fit.loo_mse, "fit": fit, "targets": targets, "actions": steps * fs}
+        return self._fit(torch.as_tensor(y, dtype=torch.float32), actions=steps * fs)
 
     @property
     def config(self) -> Any:
