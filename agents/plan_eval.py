@@ -91,6 +91,8 @@ class PlanEvalConfig:
     """nn: the nearest frame of any demo at every plan, or one demo followed forward, chosen by its first frame
     (demo), by the first actions (actions) or the recorded object position (probe) a ridge map predicts from
     the episode's first frame."""
+    nn_replay: bool = False
+    """nn: execute the retrieved demo's recorded actions instead of the IDM's decoding of its latents."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None
@@ -176,7 +178,8 @@ def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
             labels = first_object_positions(task, data)
         finally:
             task.close()
-    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode, labels=labels)
+    return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode, labels=labels,
+                          replay=cfg.nn_replay)
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
@@ -320,7 +323,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    for key, default in (("nn_data", None), ("nn_mode", "frame")):
+    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False)):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

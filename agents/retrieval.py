@@ -25,6 +25,11 @@ Three lookups (``mode``):
   indexed demo: the object's position at its first state, read from the dataset) is nearest to the
   position a ridge map predicts from the episode's first frame. It learns the lookup from privileged
   labels of the training data (as the proprio alignment does); at plan time it sees only the latent.
+
+``replay=True`` executes the retrieved window's *recorded* env actions (the demo's own next ``H_a`` model
+steps) instead of the IDM's decoding of its latents: a nearest-neighbour behaviour replay, re-aligned to the
+observed frame at every plan. On Square the IDM, aimed at a held-out demo's own latents, succeeds less often
+than replaying that demo's actions, so the IDM rather than the lookup can be the limit; this tells them apart.
 """
 
 from __future__ import annotations
@@ -137,11 +142,12 @@ class RetrievalAgent:
     Args:
         ldp: the trained :class:`~agents.ldp.LDPAgent` (its IDM, conditioning and ``H_a``).
         index: :func:`retrieval_index` of the data to retrieve from.
-        mode: ``frame``, ``demo`` or ``actions`` (module docstring).
+        mode: ``frame``, ``demo``, ``actions`` or ``probe`` (module docstring).
         window: ``demo`` / ``actions``: env frames a plan may move ahead along the followed demo; ``None``: 4
             plans' worth.
         match_actions: ``actions``: env actions from a demo's start that choose it (capped at the shortest demo).
         labels: ``probe``: a label row per indexed demo, in index order (e.g. :func:`first_object_positions`).
+        replay: execute the retrieved window's recorded actions, not the IDM's (module docstring).
 
     Raises:
         ValueError: an index with no planner window, an unknown mode, a window < 1, or ``probe`` labels missing or
@@ -149,12 +155,13 @@ class RetrievalAgent:
     """
 
     def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo", "actions", "probe"] = "frame",
-                 window: int | None = None, match_actions: int = 20, labels: np.ndarray | None = None) -> None:
+                 window: int | None = None, match_actions: int = 20, labels: np.ndarray | None = None,
+                 replay: bool = False) -> None:
         if len(index.now_idx) == 0:
             raise ValueError("the retrieval index holds no planner window; index a dataset with successful episodes")
         if mode not in MODES:
             raise ValueError(f"unknown retrieval mode {mode!r}; use one of {MODES}")
-        self.ldp, self.index, self.wm, self.mode = ldp, index, ldp.wm, mode
+        self.ldp, self.index, self.wm, self.mode, self.replay = ldp, index, ldp.wm, mode, bool(replay)
         self.window = int(window if window is not None else 4 * ldp.config.execute * ldp.wm.frameskip)
         if self.window < 1:
             raise ValueError(f"window={self.window} must be >= 1 frame")
@@ -167,6 +174,8 @@ class RetrievalAgent:
         self._first = np.flatnonzero(np.r_[True, end[1:] != end[:-1]])
         self._last = np.r_[self._first[1:], len(end)] - 1
         self._match: int | None = None  # demo mode: the window matched by the previous plan
+        # A frame -> the IDM pair (and so the recorded actions) starting at it; a demo's last fs frames have none.
+        self._pair_of = {int(a): k for k, a in enumerate(index.pair_idx[:, 0])}
         self.ridge: dict[str, Any] | None = None
         if mode == "actions":
             self.ridge = self._fit_actions(match_actions)
@@ -183,8 +192,7 @@ class RetrievalAgent:
 
     def _fit_actions(self, count: int) -> dict[str, Any]:
         """The ridge map from a demo's first-frame conditioning to its first ``count`` env actions."""
-        fs, idx = int(self.wm.frameskip), self.index
-        src = {int(a): k for k, a in enumerate(idx.pair_idx[:, 0])}  # a pair's first frame -> its actions row
+        fs, idx, src = int(self.wm.frameskip), self.index, self._pair_of
         starts = idx.now_idx[self._first]
         lengths = idx.now_idx[self._last] - starts + 1
         steps = max(1, min(count, int(lengths.min())) // fs)  # model steps, each fs env actions
@@ -244,9 +252,31 @@ class RetrievalAgent:
         ``z_goal`` is accepted for the planners' common call and ignored (the planner is not goal-conditioned).
         """
         t0 = time.perf_counter()
-        acts = self.ldp.decode_actions(self.ldp.features(as_single(z_now)), self.plan(z_now))
+        if self.replay:
+            out = self.recorded(self.nearest(z_now))
+        else:
+            acts = self.ldp.decode_actions(self.ldp.features(as_single(z_now)), self.plan(z_now))
+            out = acts.clamp(-1.0, 1.0).cpu().numpy().astype(np.float32)
         self.plan_times.append(time.perf_counter() - t0)
-        return acts.clamp(-1.0, 1.0).cpu().numpy().astype(np.float32)
+        return out
+
+    def recorded(self, window: int) -> np.ndarray:
+        """The demo's recorded actions for the ``H_a`` model steps after window ``window``, ``(H_a, fs * A)``.
+
+        Near a demo's end, where fewer model steps were recorded, its last recorded step is repeated.
+        """
+        fs, frame = int(self.wm.frameskip), int(self.index.now_idx[window])
+        rows: list[int] = []
+        for k in range(self.config.execute):
+            row = self._pair_of.get(frame + fs * k)
+            if row is None:
+                break
+            rows.append(row)
+        if not rows:  # every window starts a full model step before its demo's end, so it has one pair
+            raise ValueError("the retrieval index holds no recorded actions for this window; index the IDM pairs "
+                             "of the planner's demos")
+        rows += [rows[-1]] * (self.config.execute - len(rows))
+        return np.clip(self.index.actions[rows], -1.0, 1.0).astype(np.float32)
 
     def env_actions(self, z_now: Any, z_goal: Any = None) -> np.ndarray:
         """:meth:`act` split into env steps: ``(H_a * frameskip, action_dim)``."""

@@ -132,6 +132,30 @@ def test_probe_mode_chooses_the_demo_whose_label_is_predicted(setup):
         first_object_positions(make_task("wall", image_size=16), path)
 
 
+def test_replay_executes_the_retrieved_demos_recorded_actions(setup):
+    _, path, _, _, wm, ldp = setup
+    index = retrieval_index(wm, ldp, path)
+    agent = RetrievalAgent(ldp, index, mode="demo", window=30, replay=True)
+    demos = load_demos(path, "wall", successful_only=False)
+    fs, steps = wm.frameskip, CFG.execute * wm.frameskip
+    agent.reset(seed=0)
+    first = agent.env_actions(wm.encode(demos[2].rgb[:1], demos[2].proprio[:1]))
+    assert agent.demo == 2 and len(agent.plan_times) == 1
+    np.testing.assert_allclose(first, demos[2].actions[:steps], atol=1e-6)  # the demo's own first actions
+    later = agent.env_actions(wm.encode(demos[2].rgb[6:7], demos[2].proprio[6:7]))
+    np.testing.assert_allclose(later, demos[2].actions[6:6 + steps], atol=1e-6)  # re-aligned to the frame seen
+    # Near the demo's end fewer model steps were recorded: the last one is repeated.
+    t = len(demos[2].rgb) - fs - 1  # the demo's last window: one model step ahead of its last frame
+    assert index.now_idx[agent._last[2]] - index.now_idx[agent._first[2]] == t
+    tail = agent.recorded(int(agent._last[2])).reshape(-1, wm.action_dim)
+    last = demos[2].actions[t:t + fs]
+    np.testing.assert_allclose(tail, np.tile(last, (CFG.execute, 1)), atol=1e-6)
+    # Without replay the IDM decodes other actions than the recorded ones.
+    idm = RetrievalAgent(ldp, index, mode="demo", window=30)
+    idm.reset(seed=0)
+    assert np.abs(idm.env_actions(wm.encode(demos[2].rgb[:1], demos[2].proprio[:1])) - first).max() > 1e-3
+
+
 def test_refusals(setup):
     _, path, _, _, wm, ldp = setup
     index = retrieval_index(wm, ldp, path)
@@ -156,6 +180,9 @@ def test_plan_eval_runs_the_nn_planner_from_the_checkpoints_own_data(setup, tmp_
     moved = run_plan_eval(replace(cfg, nn_data=str(other), nn_mode="demo", out=str(tmp_path / "other")),
                           progress=False)
     assert moved["config"]["nn_data"] == str(other) and moved["episodes"] == 2
+    replayed = run_plan_eval(replace(cfg, nn_mode="demo", nn_replay=True, out=str(tmp_path / "replay")),
+                             progress=False)
+    assert replayed["config"]["nn_replay"] is True and replayed["episodes"] == 2
     assert main(["plan", str(ckpt), "--planner", "nn", "--episodes", "1", "--out", str(tmp_path / "q")]) == 2
     assert "--planner nn needs --ldp" in capsys.readouterr().err
     assert main(["plan", str(ckpt), "--planner", "nn", "--ldp", str(ldp_dir), "--episodes", "1", "--max-steps", "4",
