@@ -93,6 +93,8 @@ class PlanEvalConfig:
     the episode's first frame."""
     nn_replay: bool = False
     """nn: execute the retrieved demo's recorded actions instead of the IDM's decoding of its latents."""
+    nn_open_loop: bool = False
+    """nn: after the first plan, step along the retrieved demo as it went instead of looking up the nearest frame."""
     horizon: int | None = None
     """CEM planning horizon in model steps; None: strict 5, dinowm goal-h."""
     samples: int | None = None
@@ -179,7 +181,7 @@ def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
         finally:
             task.close()
     return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode, labels=labels,
-                          replay=cfg.nn_replay)
+                          replay=cfg.nn_replay, open_loop=cfg.nn_open_loop)
 
 
 def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
@@ -323,7 +325,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False)):
+    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False)):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

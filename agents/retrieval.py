@@ -28,8 +28,10 @@ Three lookups (``mode``):
 
 ``replay=True`` executes the retrieved window's *recorded* env actions (the demo's own next ``H_a`` model
 steps) instead of the IDM's decoding of its latents: a nearest-neighbour behaviour replay, re-aligned to the
-observed frame at every plan. On Square the IDM, aimed at a held-out demo's own latents, succeeds less often
-than replaying that demo's actions, so the IDM rather than the lookup can be the limit; this tells them apart.
+observed frame at every plan. With ``open_loop=True`` it is not re-aligned: after the first plan the demo's
+actions are replayed in order, ``H_a`` model steps per plan, as the demo took them. On Square the IDM, aimed
+at a held-out demo's own latents, succeeds less often than replaying that demo's actions, so the IDM rather
+than the lookup can be the limit; this tells them apart.
 """
 
 from __future__ import annotations
@@ -148,6 +150,8 @@ class RetrievalAgent:
         match_actions: ``actions``: env actions from a demo's start that choose it (capped at the shortest demo).
         labels: ``probe``: a label row per indexed demo, in index order (e.g. :func:`first_object_positions`).
         replay: execute the retrieved window's recorded actions, not the IDM's (module docstring).
+        open_loop: after the first plan, advance along the retrieved demo by the steps executed instead of
+            looking up the nearest frame again (with ``replay``: the demo's actions in order).
 
     Raises:
         ValueError: an index with no planner window, an unknown mode, a window < 1, or ``probe`` labels missing or
@@ -156,12 +160,13 @@ class RetrievalAgent:
 
     def __init__(self, ldp: Any, index: Any, mode: Literal["frame", "demo", "actions", "probe"] = "frame",
                  window: int | None = None, match_actions: int = 20, labels: np.ndarray | None = None,
-                 replay: bool = False) -> None:
+                 replay: bool = False, open_loop: bool = False) -> None:
         if len(index.now_idx) == 0:
             raise ValueError("the retrieval index holds no planner window; index a dataset with successful episodes")
         if mode not in MODES:
             raise ValueError(f"unknown retrieval mode {mode!r}; use one of {MODES}")
-        self.ldp, self.index, self.wm, self.mode, self.replay = ldp, index, ldp.wm, mode, bool(replay)
+        self.ldp, self.index, self.wm, self.mode = ldp, index, ldp.wm, mode
+        self.replay, self.open_loop = bool(replay), bool(open_loop)
         self.window = int(window if window is not None else 4 * ldp.config.execute * ldp.wm.frameskip)
         if self.window < 1:
             raise ValueError(f"window={self.window} must be >= 1 frame")
@@ -219,9 +224,15 @@ class RetrievalAgent:
 
     def nearest(self, z_now: Any) -> int:
         """Index (into ``index.now_idx``) of the window retrieved for ``z_now`` (``demo``: and remember it)."""
+        if self.open_loop and self._match is not None:  # the demo's next frames, as it went (windows are per frame)
+            step = int(self.config.execute) * int(self.wm.frameskip)
+            self._match = min(self._match + step, int(self._last[self._demo_of(self._match)]))
+            return self._match
         q = self.ldp.condition(as_single(z_now)).float().cpu()
         if self.mode == "frame":
-            return int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
+            found = int(torch.argmin(((self._now - q) ** 2).sum(dim=1)))
+            self._match = found if self.open_loop else None  # open loop: the demo of the first match is followed
+            return found
         if self._match is None and self.ridge is not None:  # the demo whose actions / labels are as predicted
             pred = self.ridge["fit"].predict(q[None])[0]
             self._match = int(self._first[int(torch.argmin(((self.ridge["targets"] - pred) ** 2).sum(dim=1)))])

@@ -18,7 +18,8 @@ protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
   object position (learnt from the demos' recorded states) predicted from the episode's first frame
   (:mod:`agents.retrieval`), model and data only;
 * ``nn-<mode>-replay`` with ``--nn-replay``: the same lookups executing the retrieved demo's recorded
-  actions instead of the IDM's (a nearest-neighbour behaviour replay);
+  actions instead of the IDM's (a nearest-neighbour behaviour replay); ``...-open`` with ``--nn-open-loop``:
+  the demo retrieved first is followed as it went, not looked up again at every plan;
 * ``waypoint`` with ``--waypoint`` (CEM tasks): the same CEM aimed at waypoints among the
   training data's latents (:mod:`agents.waypoints`), model and dataset only;
 * ``random``: uniform random actions under the same budget, with the model seed as its own
@@ -214,7 +215,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if planner.startswith("ldp") else
                          "nn" if retrieval else planner, protocol=protocol,
                          nn_data=str(data) if retrieval and data is not None else None,
-                         nn_mode=nn_mode(planner), nn_replay=planner.endswith("-replay"),
+                         nn_mode=nn_mode(planner), nn_replay="-replay" in planner,
+                         nn_open_loop=planner.endswith("-open"),
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
@@ -251,8 +253,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
 
 
 def nn_mode(planner: str) -> str:
-    """The retrieval lookup a row name says: ``nn`` and ``nn-replay`` frame, ``nn-<mode>[-replay]`` mode."""
-    mode = planner.removesuffix("-replay")
+    """The retrieval lookup a row name says: ``nn[-replay[-open]]`` frame, ``nn-<mode>[-replay[-open]]`` mode."""
+    mode = planner.removesuffix("-open").removesuffix("-replay")
     return mode[3:] if mode.startswith("nn-") else "frame"
 
 
@@ -279,7 +281,8 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
             [p for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on] + \
-            ["nn" + ("" if m == "frame" else f"-{m}") + ("-replay" if args.nn_replay else "") for m in args.ldp_nn]
+            ["nn" + ("" if m == "frame" else f"-{m}") + ("-replay" if args.nn_replay else "")
+             + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
         for task in tasks:
             for protocol in args.protocol:
                 for seed in args.seeds:
@@ -334,6 +337,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--nn-replay", action="store_true",
                    help="the retrieval rows execute the retrieved demo's recorded actions, not the IDM's "
                         "(rows `nn-<mode>-replay`)")
+    p.add_argument("--nn-open-loop", action="store_true",
+                   help="the retrieval rows step along the demo retrieved first, as it went, instead of looking up "
+                        "the nearest frame at every plan (rows `...-open`; with --nn-replay: its actions in order)")
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")
     p.add_argument("--wp-lookahead", type=int, default=8, help="waypoint: path hops to the subgoal")

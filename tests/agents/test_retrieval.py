@@ -150,6 +150,20 @@ def test_replay_executes_the_retrieved_demos_recorded_actions(setup):
     tail = agent.recorded(int(agent._last[2])).reshape(-1, wm.action_dim)
     last = demos[2].actions[t:t + fs]
     np.testing.assert_allclose(tail, np.tile(last, (CFG.execute, 1)), atol=1e-6)
+    # Open loop: the demo's actions in order, whatever frame is seen, until its last window.
+    loop = RetrievalAgent(ldp, index, mode="probe", labels=np.stack([d.states[0][:2] for d in demos]), replay=True,
+                          open_loop=True)
+    loop.reset(seed=0)
+    loop.env_actions(wm.encode(demos[2].rgb[:1], demos[2].proprio[:1]))
+    np.testing.assert_allclose(loop.env_actions(wm.encode(demos[4].rgb[9:10], demos[4].proprio[9:10])),
+                               demos[2].actions[steps:2 * steps], atol=1e-6)
+    for _ in range(len(demos[2].rgb)):
+        loop.nearest(None)
+    assert loop._match == agent._last[2] and loop.demo == 2
+    frame = RetrievalAgent(ldp, index, open_loop=True)  # the frame lookup once, then that frame's demo
+    frame.reset(seed=0)
+    found = frame.nearest(wm.encode(demos[3].rgb[4:5], demos[3].proprio[4:5]))
+    assert frame.nearest(None) == found + steps
     # Without replay the IDM decodes other actions than the recorded ones.
     idm = RetrievalAgent(ldp, index, mode="demo", window=30)
     idm.reset(seed=0)

@@ -114,6 +114,11 @@ def test_keys_separate_protocols_and_settings_and_every_planner_of_a_task_shares
                                                           "probe", "--nn-replay", "--baselines"]))
     assert [c[2] for c in replay] == ["nn-replay", "nn-probe-replay"]
     assert [planning.nn_mode(c[2]) for c in replay] == ["frame", "probe"]
+    loop = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0",
+                                                        "--protocol", "strict", "--methods", "tcwm", "--no-ldp-goal",
+                                                        "--no-ldp-nogoal", "--ldp-nn", "actions", "--nn-replay",
+                                                        "--nn-open-loop", "--baselines"]))
+    assert [c[2] for c in loop] == ["nn-actions-replay-open"] and planning.nn_mode(loop[0][2]) == "actions"
 
 
 def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs, monkeypatch):
@@ -162,14 +167,14 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     nn = planning.run_row("wall", "strict", "nn", "tcwm", 0, args)
     assert nn["planner"] == "nn" and nn["settings_id"] == r["settings_id"] and nn["execute"] == 2
     assert "goal_image=False" in nn["settings"] and sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == before
-    for name in ("nn-demo", "nn-actions", "nn-demo-replay"):
+    for name in ("nn-demo", "nn-actions", "nn-demo-replay", "nn-demo-replay-open"):
         other = planning.run_row("wall", "strict", name, "tcwm", 0, args)
         assert other["planner"] == name and other["settings_id"] == nn["settings_id"]
         assert (results / "planning_runs" / f"wall-strict-{name}-tcwm-s0-{nn['settings_id']}.json").exists()
         summary = wm_runs / "wall" / "tcwm-s0" / f"plan-strict-{name}-{nn['settings_id']}" / "summary.json"
         config = json.loads(summary.read_text())["config"]
-        assert (config["nn_mode"], config.get("nn_replay", False)) == ("demo" if name == "nn-demo-replay" else
-                                                                     name[3:], name.endswith("-replay"))  # as run
+        assert (config["nn_mode"], config.get("nn_replay", False), config.get("nn_open_loop", False)) == (
+            planning.nn_mode(name), "-replay" in name, name.endswith("-open"))  # as run
     # Another H_a is another row, evaluated with the planner already trained (H_a is not in its weights).
     ldp_dirs = sorted(p.name for p in (wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
     args1 = planning.parser().parse_args([*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs),
