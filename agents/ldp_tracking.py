@@ -18,6 +18,11 @@ simulator, each for as many env steps as the demo took plus a margin:
 If ``idm`` succeeds where ``ldp`` fails, the planner's latents are what is short; if ``idm`` fails too,
 the IDM (or what the latent holds about the object) is. Nothing here is planning: the demo's future
 latents are an oracle, reported as such.
+
+``source=`` makes ``replay`` and ``idm`` follow *another* demo from this demo's start (e.g. the training
+demo whose object lies nearest, by the recorded states: :func:`start_label`). It bounds a retrieval
+planner: if even the best-matched training demo's actions or latents fail from a held-out start, a
+better lookup alone will not succeed.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import torch
 from agents.common import split_frameskip
 from agents.episode_stats import ReachStats
 
-__all__ = ["CONTROLLERS", "TrackingDemo", "load_demos", "track_demo"]
+__all__ = ["CONTROLLERS", "TrackingDemo", "load_demos", "start_label", "track_demo"]
 
 Controller = Literal["replay", "idm", "ldp", "nn"]
 CONTROLLERS: tuple[str, ...] = ("replay", "idm", "ldp", "nn")
@@ -77,6 +82,23 @@ def load_demos(path: str | Path, task: str, episodes: int | None = None,
     return demos
 
 
+def start_label(task: Any, seed: int, state: np.ndarray) -> np.ndarray:
+    """The object's position at ``state`` (restored into ``task``), with its handle's where it has one (Square).
+
+    Raises:
+        ValueError: a task without an object position (robosuite tasks have one).
+    """
+    if not hasattr(task, "object_pos"):
+        raise ValueError(f"the probe lookup needs an object position; task {type(task).__name__} has none "
+                         "(use --nn-mode actions)")
+    task.reset(seed=int(seed))
+    task.set_state(np.asarray(state, np.float64))
+    pos = [np.asarray(task.object_pos(), np.float64)[:3]]
+    if hasattr(task, "handle_pos"):  # Square's nut is grasped at its handle, which its yaw moves
+        pos.append(np.asarray(task.handle_pos(), np.float64)[:3])
+    return np.concatenate(pos)
+
+
 def _demo_targets(wm: Any, agent: Any, demo: TrackingDemo) -> torch.Tensor:
     """The demo's planning features at every model step after the first, ``(K, d')``."""
     fs = int(wm.frameskip)
@@ -92,7 +114,7 @@ def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo
              step: int, retriever: Any = None) -> np.ndarray:
     """The env actions of the next chunk of ``controller`` at env step ``step``."""
     fs, h_a = int(wm.frameskip), int(agent.config.execute)
-    if controller == "replay":
+    if controller == "replay":  # `demo` is the followed one (the source)
         return demo.actions[step:step + fs * h_a]
     z_now = wm.encode(task.render()[None], task.proprio()[None])
     if controller == "ldp":
@@ -111,7 +133,7 @@ def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo
 
 
 def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: Controller, seed: int = 0,
-               margin: float = 0.5, retriever: Any = None) -> dict[str, Any]:
+               margin: float = 0.5, retriever: Any = None, source: TrackingDemo | None = None) -> dict[str, Any]:
     """Run ``controller`` from the demo's first state for ``(1 + margin) x`` its length; one result row.
 
     Args:
@@ -123,6 +145,8 @@ def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: C
         seed: the agent's sampling-noise seed for this episode.
         margin: extra env steps beyond the demo's length, as a fraction of it.
         retriever: :class:`~agents.retrieval.RetrievalAgent` over the planner's training data (``nn`` only).
+        source: ``replay`` / ``idm``: the demo whose actions / latents are followed from ``demo``'s start
+            (``None``: ``demo`` itself); the budget is then the longer of the two demos' lengths.
 
     Raises:
         ValueError: an unknown controller, or ``nn`` without a retriever.
@@ -135,15 +159,17 @@ def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: C
     task.reset(seed=demo.seed)
     task.set_state(demo.states[0])
     agent.reset(seed=seed)
-    targets = _demo_targets(wm, agent, demo) if controller == "idm" else None
+    follow = demo if source is None else source
+    targets = _demo_targets(wm, agent, follow) if controller == "idm" else None
     stats = ReachStats.for_task(task)
-    budget = len(demo.actions) if controller == "replay" else int(round(len(demo.actions) * (1.0 + margin)))
+    length = max(len(demo.actions), len(follow.actions))
+    budget = length if controller == "replay" else int(round(length * (1.0 + margin)))
     # The demo's last state is the goal of tasks whose success test needs one (robosuite ignores it).
     goal = demo.states[-1]
     steps, success = 0, bool(task.is_success(goal))
     at_start = success
     while steps < budget and not success:
-        chunk = _actions(controller, wm, agent, task, demo, targets, steps, retriever)
+        chunk = _actions(controller, wm, agent, task, follow, targets, steps, retriever)
         if len(chunk) == 0:
             break
         for a in chunk[: budget - steps]:
@@ -156,6 +182,7 @@ def track_demo(task: Any, wm: Any, agent: Any, demo: TrackingDemo, controller: C
                 break
     final_err = float(np.linalg.norm(np.asarray(task.get_state(), np.float64) - demo.states[-1]))
     return {"episode": demo.index, "demo_seed": demo.seed, "controller": controller, "success": success,
+            **({} if source is None else {"source_episode": source.index}),
             "success_at_start": at_start,
             "env_steps": steps, "demo_steps": len(demo.actions), "final_state_error": final_err,
             **({} if stats is None else stats.result())}

@@ -82,21 +82,14 @@ def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
         ValueError: a task without an object position (robosuite tasks have one).
     """
     from agents.ldp_data import select_episodes
+    from agents.ldp_tracking import start_label
     from tcwm_gym.data import OfflineDataset
 
-    if not hasattr(task, "object_pos"):
-        raise ValueError(f"the probe lookup needs an object position; task {type(task).__name__} has none "
-                         "(use --nn-mode actions)")
     out = []
     with OfflineDataset(Path(dataset)) as ds:
         for i in select_episodes(ds)[0]:
             state = ds.episode(int(i), keys=("states",))["states"][0]
-            task.reset(seed=int(ds.episode_attrs(int(i))["seed"]))
-            task.set_state(np.asarray(state, np.float64))
-            pos = [np.asarray(task.object_pos(), np.float64)[:3]]
-            if hasattr(task, "handle_pos"):  # Square's nut is grasped at its handle, which its yaw moves
-                pos.append(np.asarray(task.handle_pos(), np.float64)[:3])
-            out.append(np.concatenate(pos))
+            out.append(start_label(task, int(ds.episode_attrs(int(i))["seed"]), state))
     return np.stack(out)
 
 

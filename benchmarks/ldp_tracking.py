@@ -7,7 +7,9 @@ Usage::
 
 For each controller of :mod:`agents.ldp_tracking` (``replay``: the demo's own actions; ``idm``: the
 IDM aimed at the demo's own future latents, an oracle plan; ``ldp``: planner + IDM; ``nn``: the IDM
-aimed at the future latents of the nearest training frame of ``--index-data``) it runs the first
+aimed at the future latents of the nearest training frame of ``--index-data``; ``best-replay`` /
+``best-idm``: ``replay`` / ``idm`` of the ``--index-data`` demo whose object (and handle) lies nearest to
+the held-out start's, by the recorded states, an oracle lookup that bounds retrieval) it runs the first
 ``--episodes`` successful demos of ``--data`` (demos the planner never saw: another collection seed)
 in the real simulator and keeps one row per (planner, dataset, controller) with a 95 % Wilson interval
 in ``results/ldp_tracking_runs/``; episodes are appended to ``<key>.partial.jsonl`` as they finish, so
@@ -20,7 +22,7 @@ import argparse
 import json
 import logging
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -32,6 +34,8 @@ __all__ = ["run", "main"]
 
 log = logging.getLogger(__name__)
 NAME = "ldp_tracking"
+INDEXED = ("nn", "best-replay", "best-idm")
+"""Controllers that look up ``--index-data`` (their rows carry its name)."""
 
 
 def _partial(key: str) -> Path:
@@ -71,11 +75,13 @@ def _row(task: str, planner: Path, data: Path, controller: str, eps: list[dict[s
 
 def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], episodes: int = 50, seed: int = 0,
         margin: float = 0.5, execute: int | None = None, successful_only: bool = True,
-        index_data: Path | None = None, progress: bool = True) -> list[dict[str, Any]]:
+        index_data: Path | None = None, progress: bool = True,
+        label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None) -> list[dict[str, Any]]:
     """One kept row per controller; resumes from the partial episode files.
 
     ``successful_only=False`` also tracks failed episodes (e.g. of a task without intrinsic success);
-    ``index_data`` is the training dataset the ``nn`` controller retrieves from.
+    ``index_data`` is the training dataset the ``nn`` and ``best-*`` controllers retrieve from; ``label`` the
+    start label ``best-*`` match by (:func:`best_sources`).
 
     Raises:
         ValueError: ``nn`` without ``index_data``, or ``index_data`` sharing episodes with ``data``.
@@ -95,21 +101,25 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
     demos = load_demos(data, wm.task, episodes, successful_only=successful_only)
     if len(demos) < episodes:
         log.warning("%s holds only %d successful demos; tracking those", data, len(demos))
-    retriever = None
-    if "nn" in controllers:
+    retriever, indexed = None, [c for c in controllers if c in INDEXED]
+    if indexed:
         if index_data is None:
-            raise ValueError("the nn controller retrieves from the planner's training data: pass --index-data PATH")
+            raise ValueError(f"the {indexed[0]} controller retrieves from the planner's training data: pass "
+                             "--index-data PATH")
         from benchmarks.ldp_heldout import episode_seeds
 
         if shared := episode_seeds(index_data) & episode_seeds(data):
             raise ValueError(f"{data} shares {len(shared)} episode seeds with --index-data {index_data}: "
                              "track demos of another collection seed")
+    if "nn" in controllers:
         retriever = RetrievalAgent(agent, retrieval_index(wm, agent, index_data))
     task = make_task(wm.task, image_size=int(wm.header.get("image_size", 128)))
     rows = []
     try:
+        sources = best_sources(task, demos, index_data, successful_only, label) \
+            if any(c.startswith("best-") for c in controllers) else {}
         for controller in controllers:
-            tag = f"{controller}-{index_data.stem}" if controller == "nn" else controller
+            tag = f"{controller}-{index_data.stem}" if controller in INDEXED else controller
             key = f"{planner.name}-{data.stem}-{tag}-x{agent.config.execute}-s{seed}"
             if (row := kept_row(NAME, key)) is not None and row["episodes"] >= len(demos):
                 rows.append(row)
@@ -120,12 +130,13 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
             with part.open("a") as fh:
                 for demo in tqdm(demos[len(eps):], desc=f"{wm.task} {controller}", disable=not progress,
                                  initial=len(eps), total=len(demos)):
-                    eps.append(track_demo(task, wm, agent, demo, controller, seed=stream_seed(demo.seed, seed),
-                                          margin=margin, retriever=retriever))
+                    eps.append(track_demo(task, wm, agent, demo, controller.removeprefix("best-"),
+                                          seed=stream_seed(demo.seed, seed), margin=margin, retriever=retriever,
+                                          source=sources.get(demo.index) if controller.startswith("best-") else None))
                     fh.write(json.dumps(eps[-1]) + "\n")
                     fh.flush()
             row = _row(wm.task, planner, data, controller, eps, used, seed, margin, checkpoint,
-                       index_data if controller == "nn" else None)
+                       index_data if controller in INDEXED else None)
             keep_row(NAME, key, row)
             log.info("%s %s: %d / %d", wm.task, controller, row["successes"], row["episodes"])
             rows.append(row)
@@ -134,13 +145,34 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
     return rows
 
 
+def best_sources(task: Any, demos: list[Any], index_data: Path, successful_only: bool = True,
+                 label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None) -> dict[int, Any]:
+    """Held-out demo index -> the ``index_data`` demo whose start label is nearest to its own.
+
+    ``label(task, seed, state)`` defaults to :func:`agents.ldp_tracking.start_label` (the object's position, and
+    its handle's where the task has one, read from the recorded states).
+    """
+    from agents.ldp_tracking import load_demos, start_label
+
+    label = start_label if label is None else label
+    train = load_demos(index_data, task.spec.name, successful_only=successful_only)
+    labels = np.stack([label(task, d.seed, d.states[0]) for d in train])
+    out = {}
+    for demo in demos:
+        own = label(task, demo.seed, demo.states[0])
+        out[demo.index] = train[int(np.argmin(((labels - own) ** 2).sum(axis=1)))]
+    return out
+
+
 def write_tables() -> None:
     """``ldp_tracking.{csv,md}`` from every kept row."""
     write_results(NAME, kept_rows(NAME), "LDP from held-out demos' first states: replay, IDM on the demo's latents, LDP",
                   notes="replay: the demo's recorded actions open loop (does the restored state reproduce the demo?); "
                         "idm: the planner's IDM aimed at the demo's own next H_a latents every H_a model steps (an "
                         "oracle plan, not a planner); ldp: the trained planner + IDM; nn: the IDM aimed at the next H_a latents "
-                        "of the nearest training frame of index_data (retrieval, model and data only). Budget: the demo's length "
+                        "of the nearest training frame of index_data (retrieval, model and data only); best-replay / best-idm: replay / "
+                        "idm of the index_data demo whose object (and handle) starts nearest, an oracle lookup that "
+                        "bounds retrieval. Budget: the demo's length "
                         "(replay) or (1 + margin) x it. 95 % Wilson intervals.")
 
 
@@ -151,12 +183,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--planner", required=True, help="trained LDP folder (ldp.pt / ldp.json)")
     p.add_argument("--checkpoint", required=True, help="its world model's checkpoint")
     p.add_argument("--data", required=True, help="held-out demos (a collection with another --seed)")
-    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=[*CONTROLLERS, *INDEXED[1:]],
+                   help="replay, idm, ldp, nn (default: these four); best-replay / best-idm follow the nearest "
+                        "--index-data demo by recorded object position")
     p.add_argument("--episodes", type=int, default=50, help="demos tracked per controller")
     p.add_argument("--execute", type=int, default=None, help="model steps per plan H_a (default: the planner's)")
     p.add_argument("--margin", type=float, default=0.5, help="extra env steps beyond a demo's length (fraction)")
     p.add_argument("--seed", type=int, default=0, help="the agent's noise stream")
-    p.add_argument("--index-data", default=None, help="the planner's training dataset, retrieved from by `nn`")
+    p.add_argument("--index-data", default=None,
+                   help="the planner's training dataset, retrieved from by `nn` and `best-*`")
     p.add_argument("--all-episodes", action="store_true", help="track failed episodes too (default: successes only)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)

@@ -120,3 +120,44 @@ def test_nn_tracks_the_retrieved_future_seeded_and_needs_its_index(setup):
     with pytest.raises(ValueError, match="shares 3 episode seeds"):
         ldp_tracking.run(root / "ldp", ckpt, held, ["nn"], episodes=1, successful_only=False, index_data=held,
                          progress=False)
+
+
+def test_a_source_demo_is_followed_from_another_demos_start(setup):
+    root, _, wm, held = setup
+    agent, task = LDPAgent.load(root / "ldp", wm), make_task("wall", image_size=16)
+    demos = load_demos(held, "wall", successful_only=False)
+    own = track_demo(task, wm, agent, demos[0], "replay")
+    assert track_demo(task, wm, agent, demos[0], "replay", source=demos[0]) == dict(own, source_episode=0)
+    # The other demo's actions from this demo's start: another trajectory, budgeted by the longer demo.
+    other = track_demo(task, wm, agent, demos[0], "replay", source=demos[1])
+    assert other["source_episode"] == 1 and other["demo_seed"] == demos[0].seed
+    assert other["env_steps"] <= max(len(demos[0].actions), len(demos[1].actions))
+    assert other["final_state_error"] != own["final_state_error"]
+    idm = track_demo(task, wm, agent, demos[0], "idm", seed=3, source=demos[1])
+    assert idm == track_demo(task, wm, agent, demos[0], "idm", seed=3, source=demos[1])
+
+
+def test_best_controllers_follow_the_index_demo_whose_start_label_is_nearest(setup, tmp_path, monkeypatch):
+    from agents.ldp_tracking import start_label
+
+    root, ckpt, _, held = setup
+    monkeypatch.setattr(common, "RESULTS", tmp_path / "results")
+    task = make_task("wall", image_size=16)
+    dot = lambda task, seed, state: np.asarray(state[:2])  # noqa: E731  (Wall's state starts with the dot's x, y)
+    demos = load_demos(held, "wall", successful_only=False)
+    train = load_demos(root / "train.h5", "wall", successful_only=False)
+    sources = ldp_tracking.best_sources(task, demos, root / "train.h5", successful_only=False, label=dot)
+    for d in demos:
+        want = min(train, key=lambda t: float(np.sum((t.states[0][:2] - d.states[0][:2]) ** 2)))
+        assert sources[d.index].index == want.index
+    rows = ldp_tracking.run(root / "ldp", ckpt, held, ["best-replay"], episodes=2, successful_only=False,
+                             index_data=root / "train.h5", progress=False, label=dot)
+    assert rows[0]["controller"] == "best-replay" and rows[0]["index_data"] == "train.h5"
+    part = next((common.RESULTS / "ldp_tracking_runs").glob("*-best-replay-train-*.partial.jsonl"))
+    eps = [json.loads(line) for line in part.read_text().splitlines()]
+    assert [e["source_episode"] for e in eps] == [sources[d.index].index for d in demos[:2]]
+    assert {e["controller"] for e in eps} == {"replay"}
+    with pytest.raises(ValueError, match="--index-data"):
+        ldp_tracking.run(root / "ldp", ckpt, held, ["best-idm"], episodes=1, successful_only=False, progress=False)
+    with pytest.raises(ValueError, match="needs an object position"):
+        start_label(task, 0, demos[0].states[0])
