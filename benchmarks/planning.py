@@ -166,6 +166,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
         return {**base, "ldp": {k: v for k, v in ldp_settings(args, True, task).items() if k != "goal_conditioned"}}
     # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
     reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
+    if args.alpha_proprio is not None:  # absent unless set, so the protocol's default keeps its rows
+        reach["alpha_proprio"] = args.alpha_proprio
     return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
 
 
@@ -220,7 +222,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
-                         goal_h=want.get("goal_h", GOAL_H),
+                         goal_h=want.get("goal_h", GOAL_H), alpha_proprio=want.get("alpha_proprio"),
                          agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
                          wp_lookahead=args.wp_lookahead,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
@@ -272,6 +274,7 @@ def budget_label(want: dict[str, Any]) -> str:
         cond += f"-{Path(ldp['data'].rsplit(':', 1)[0]).stem}" if "data" in ldp else ""
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
     reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
+    reach += f"-a{want['alpha_proprio']}" if "alpha_proprio" in want else ""
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
 
 
@@ -314,6 +317,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=int, default=None, help="strict's CEM horizon (default 5; --time-plans too)")
     p.add_argument("--execute", type=int, default=None, help="strict's model steps per plan (default 5)")
     p.add_argument("--goal-h", type=int, default=5, help="dinowm: goal distance and horizon in model steps")
+    p.add_argument("--alpha-proprio", type=float, default=None,
+                   help="CEM's weight of the proprio term (default: the protocol's; its own rows when set)")
     p.add_argument("--ldp-steps", type=int, default=ldp.steps, help="LDP training steps")
     p.add_argument("--ldp-horizon", type=int, default=ldp.horizon, help="LDP planned latents H_p")
     p.add_argument("--ldp-execute", type=int, default=ldp.execute, help="LDP executed steps H_a")

@@ -246,6 +246,17 @@ def test_perturbed_rows_are_their_own_cells_and_pass_the_perturbation_through(re
     assert planning_tables.anchor("wall", "dinowm", "cem", "noise") == ("", "")
 
 
+def test_a_proprio_weight_is_its_own_settings_and_reaches_the_planner(results, wm_runs):
+    clean = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--alpha-proprio", "1"])
+    assert "alpha_proprio" not in planning.requested(clean, "strict", False)  # the protocol's default keeps its ids
+    assert planning.settings_id(planning.requested(args, "strict", False)) != \
+        planning.settings_id(planning.requested(clean, "strict", False))
+    r = planning.run_row("wall", "strict", "cem", "tcwm", 0, args)
+    assert "alpha_proprio=1.0" in r["settings"] and "-a1.0-" in r["budget"]
+    assert "alpha_proprio=0.0" in planning.run_row("wall", "strict", "cem", "tcwm", 0, clean)["settings"]
+
+
 def test_waypoint_rows_are_their_own_cells_and_record_the_lookahead(results, wm_runs):
     args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-lookahead", "1",
                                          "--protocol", "strict", "--methods", "tcwm"])
