@@ -89,8 +89,8 @@ def start_label(task: Any, seed: int, state: np.ndarray) -> np.ndarray:
         ValueError: a task without an object position (robosuite tasks have one).
     """
     if not hasattr(task, "object_pos"):
-        raise ValueError(f"the probe lookup needs an object position; task {type(task).__name__} has none "
-                         "(use --nn-mode actions)")
+        raise ValueError(f"a start label needs an object position; task {type(task).__name__} has none (the "
+                         "probe lookup and the best-* controllers need one; use --nn-mode actions)")
     task.reset(seed=int(seed))
     task.set_state(np.asarray(state, np.float64))
     pos = [np.asarray(task.object_pos(), np.float64)[:3]]

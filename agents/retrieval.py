@@ -8,7 +8,7 @@ diffusion planner by a nearest-neighbour lookup; it uses the world model and the
 never the simulator. Like the LDP paper's planner it is not goal-conditioned: on a task whose demos
 all end in success (robosuite), following the nearest demo is the plan.
 
-Three lookups (``mode``):
+Four lookups (``mode``):
 
 * ``frame``: the nearest frame among all training windows, at every plan. Successive plans may come
   from different demos.
@@ -171,7 +171,7 @@ class RetrievalAgent:
         end = np.asarray(index.end_idx)
         self._first = np.flatnonzero(np.r_[True, end[1:] != end[:-1]])
         self._last = np.r_[self._first[1:], len(end)] - 1
-        self._match: int | None = None  # demo mode: the window matched by the previous plan
+        self._match: int | None = None  # the window matched by the previous plan (a followed demo; open loop)
         # A frame -> the IDM pair (and so the recorded actions) starting at it; a demo's last fs frames have none.
         self._pair_of = {int(a): k for k, a in enumerate(index.pair_idx[:, 0])}
         self.ridge: dict[str, Any] | None = None
