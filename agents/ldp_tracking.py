@@ -37,7 +37,7 @@ import torch
 from agents.common import split_frameskip
 from agents.episode_stats import ReachStats
 
-__all__ = ["CONTROLLERS", "TrackingDemo", "load_demos", "start_label", "track_demo"]
+__all__ = ["CONTROLLERS", "LABELS", "TrackingDemo", "load_demos", "start_label", "track_demo"]
 
 Controller = Literal["replay", "idm", "ldp", "nn"]
 CONTROLLERS: tuple[str, ...] = ("replay", "idm", "ldp", "nn")
@@ -82,12 +82,22 @@ def load_demos(path: str | Path, task: str, episodes: int | None = None,
     return demos
 
 
-def start_label(task: Any, seed: int, state: np.ndarray) -> np.ndarray:
+LABELS: tuple[str, ...] = ("object", "relative")
+"""Start labels: the object's (and handle's) position, or its offset from the gripper."""
+
+
+def start_label(task: Any, seed: int, state: np.ndarray, label: str = "object") -> np.ndarray:
     """The object's position at ``state`` (restored into ``task``), with its handle's where it has one (Square).
+
+    ``label="relative"`` gives each position's offset from the gripper instead: a demo's delta actions
+    replayed from another start move the gripper by the same offsets, so what they reach depends on where
+    the object lies relative to the gripper, not in the world.
 
     Raises:
         ValueError: a task without an object position (robosuite tasks have one).
     """
+    if label not in LABELS:
+        raise ValueError(f"unknown start label {label!r}; use one of {LABELS}")
     if not hasattr(task, "object_pos"):
         raise ValueError(f"a start label needs an object position; task {type(task).__name__} has none (the "
                          "probe lookup and the best-* controllers need one; use --nn-mode actions)")
@@ -96,6 +106,8 @@ def start_label(task: Any, seed: int, state: np.ndarray) -> np.ndarray:
     pos = [np.asarray(task.object_pos(), np.float64)[:3]]
     if hasattr(task, "handle_pos"):  # Square's nut is grasped at its handle, which its yaw moves
         pos.append(np.asarray(task.handle_pos(), np.float64)[:3])
+    if label == "relative":
+        pos = [x - np.asarray(task.eef_pos(), np.float64)[:3] for x in pos]
     return np.concatenate(pos)
 
 

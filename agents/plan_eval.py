@@ -91,6 +91,8 @@ class PlanEvalConfig:
     """nn: the nearest frame of any demo at every plan, or one demo followed forward, chosen by its first frame
     (demo), by the first actions (actions) or the recorded object position (probe) a ridge map predicts from
     the episode's first frame."""
+    nn_label: Literal["object", "relative"] = "object"
+    """nn probe: label the demos by the object's (and handle's) position, or by its offset from the gripper."""
     nn_replay: bool = False
     """nn: execute the retrieved demo's recorded actions instead of the IDM's decoding of its latents."""
     nn_open_loop: bool = False
@@ -177,7 +179,7 @@ def _retrieval_agent(cfg: PlanEvalConfig, wm: Any, ldp: Any) -> Any:
 
         task = make_task(wm.task, image_size=int(wm.header.get("image_size", 128)))
         try:
-            labels = first_object_positions(task, data)
+            labels = first_object_positions(task, data, cfg.nn_label)
         finally:
             task.close()
     return RetrievalAgent(ldp, retrieval_index(wm, ldp, data, cache), mode=cfg.nn_mode, labels=labels,
@@ -325,7 +327,8 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False)):
+    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
+                         ("nn_label", "object")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

@@ -71,12 +71,13 @@ def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None)
                           norms=(agent.latent_norm, agent.cond_norm))
 
 
-def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
+def first_object_positions(task: Any, dataset: str | Path, label: str = "object") -> np.ndarray:
     """The object's position at the first state of each episode :func:`retrieval_index` indexes ``(n, 3)``;
     with its handle's beside it where the task has one (Square) ``(n, 6)``.
 
     Read from the dataset's recorded states (restored into ``task`` to decode them), offline; the
-    ``probe`` lookup's labels.
+    ``probe`` lookup's labels. ``label="relative"``: each position's offset from the gripper
+    (:func:`agents.ldp_tracking.start_label`).
 
     Raises:
         ValueError: a task without an object position (robosuite tasks have one).
@@ -89,7 +90,7 @@ def first_object_positions(task: Any, dataset: str | Path) -> np.ndarray:
     with OfflineDataset(Path(dataset)) as ds:
         for i in select_episodes(ds)[0]:
             state = ds.episode(int(i), keys=("states",))["states"][0]
-            out.append(start_label(task, int(ds.episode_attrs(int(i))["seed"]), state))
+            out.append(start_label(task, int(ds.episode_attrs(int(i))["seed"]), state, label))
     return np.stack(out)
 
 

@@ -76,12 +76,14 @@ def _row(task: str, planner: Path, data: Path, controller: str, eps: list[dict[s
 def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], episodes: int = 50, seed: int = 0,
         margin: float = 0.5, execute: int | None = None, successful_only: bool = True,
         index_data: Path | None = None, progress: bool = True,
-        label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None) -> list[dict[str, Any]]:
+        label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None,
+        start: str = "object") -> list[dict[str, Any]]:
     """One kept row per controller; resumes from the partial episode files.
 
     ``successful_only=False`` also tracks failed episodes (e.g. of a task without intrinsic success);
     ``index_data`` is the training dataset the ``nn`` and ``best-*`` controllers retrieve from; ``label`` the
-    start label ``best-*`` match by (:func:`best_sources`).
+    start label ``best-*`` match by (:func:`best_sources`), ``start`` its kind (``object`` or ``relative``: the
+    offset from the gripper; rows ``best-*-rel``).
 
     Raises:
         ValueError: ``nn`` without ``index_data``, or ``index_data`` sharing episodes with ``data``.
@@ -116,10 +118,11 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
     task = make_task(wm.task, image_size=int(wm.header.get("image_size", 128)))
     rows = []
     try:
-        sources = best_sources(task, demos, index_data, successful_only, label) \
+        sources = best_sources(task, demos, index_data, successful_only, label, start) \
             if any(c.startswith("best-") for c in controllers) else {}
         for controller in controllers:
-            tag = f"{controller}-{index_data.stem}" if controller in INDEXED else controller
+            name = f"{controller}-rel" if controller.startswith("best-") and start == "relative" else controller
+            tag = f"{name}-{index_data.stem}" if controller in INDEXED else controller
             key = f"{planner.name}-{data.stem}-{tag}-x{agent.config.execute}-s{seed}"
             if (row := kept_row(NAME, key)) is not None and row["episodes"] >= len(demos):
                 rows.append(row)
@@ -135,7 +138,7 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
                                           source=sources.get(demo.index) if controller.startswith("best-") else None))
                     fh.write(json.dumps(eps[-1]) + "\n")
                     fh.flush()
-            row = _row(wm.task, planner, data, controller, eps, used, seed, margin, checkpoint,
+            row = _row(wm.task, planner, data, name, eps, used, seed, margin, checkpoint,
                        index_data if controller in INDEXED else None)
             keep_row(NAME, key, row)
             log.info("%s %s: %d / %d", wm.task, controller, row["successes"], row["episodes"])
@@ -146,15 +149,19 @@ def run(planner: Path, checkpoint: Path, data: Path, controllers: list[str], epi
 
 
 def best_sources(task: Any, demos: list[Any], index_data: Path, successful_only: bool = True,
-                 label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None) -> dict[int, Any]:
+                 label: Callable[[Any, int, np.ndarray], np.ndarray] | None = None,
+                 start: str = "object") -> dict[int, Any]:
     """Held-out demo index -> the ``index_data`` demo whose start label is nearest to its own.
 
-    ``label(task, seed, state)`` defaults to :func:`agents.ldp_tracking.start_label` (the object's position, and
-    its handle's where the task has one, read from the recorded states).
+    ``label(task, seed, state)`` defaults to :func:`agents.ldp_tracking.start_label` of kind ``start`` (the
+    object's position, and its handle's where the task has one, or their offsets from the gripper, read from the
+    recorded states).
     """
     from agents.ldp_tracking import load_demos, start_label
 
-    label = start_label if label is None else label
+    if label is None:
+        def label(task: Any, seed: int, state: np.ndarray) -> np.ndarray:
+            return start_label(task, seed, state, start)
     train = load_demos(index_data, task.spec.name, successful_only=successful_only)
     labels = np.stack([label(task, d.seed, d.states[0]) for d in train])
     out = {}
@@ -169,11 +176,11 @@ def write_tables() -> None:
     write_results(NAME, kept_rows(NAME), "LDP from held-out demos' first states: replay, IDM on the demo's latents, LDP",
                   notes="replay: the demo's recorded actions open loop (does the restored state reproduce the demo?); "
                         "idm: the planner's IDM aimed at the demo's own next H_a latents every H_a model steps (an "
-                        "oracle plan, not a planner); ldp: the trained planner + IDM; nn: the IDM aimed at the next H_a latents "
-                        "of the nearest training frame of index_data (retrieval, model and data only); best-replay / best-idm: replay / "
-                        "idm of the index_data demo whose object (and handle) starts nearest, an oracle lookup that "
-                        "bounds retrieval. Budget: the demo's length "
-                        "(replay) or (1 + margin) x it. 95 % Wilson intervals.")
+                        "oracle plan, not a planner); ldp: the trained planner + IDM; nn: the IDM aimed at the next "
+                        "H_a latents of the nearest training frame of index_data (retrieval, model and data only); "
+                        "best-replay / best-idm: replay / idm of the index_data demo whose object (and handle) starts "
+                        "nearest (-rel: nearest relative to the gripper), an oracle lookup that bounds retrieval. "
+                        "Budget: the demo's length (replay) or (1 + margin) x it. 95 % Wilson intervals.")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -192,6 +199,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0, help="the agent's noise stream")
     p.add_argument("--index-data", default=None,
                    help="the planner's training dataset, retrieved from by `nn` and `best-*`")
+    p.add_argument("--label", choices=["object", "relative"], default="object",
+                   help="best-*: match the object's start position, or its offset from the gripper (rows best-*-rel)")
     p.add_argument("--all-episodes", action="store_true", help="track failed episodes too (default: successes only)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
@@ -202,7 +211,7 @@ def main(argv: list[str] | None = None) -> None:
     run(Path(args.planner), Path(args.checkpoint), Path(args.data), args.controllers, args.episodes, args.seed,
         args.margin, args.execute,
         successful_only=not args.all_episodes, index_data=None if args.index_data is None else Path(args.index_data),
-        progress=not args.no_progress)
+        progress=not args.no_progress, start=args.label)
     write_tables()
 
 

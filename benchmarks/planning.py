@@ -219,6 +219,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          nn_data=str(data) if retrieval and data is not None else None,
                          nn_mode=nn_mode(planner), nn_replay="-replay" in planner,
                          nn_open_loop=planner.endswith("-open"),
+                         nn_label="relative" if "-rel" in planner else "object",
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
@@ -255,8 +256,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
 
 
 def nn_mode(planner: str) -> str:
-    """The retrieval lookup a row name says: ``nn[-replay[-open]]`` frame, ``nn-<mode>[-replay[-open]]`` mode."""
-    mode = planner.removesuffix("-open").removesuffix("-replay")
+    """The retrieval lookup a row name says: ``nn[-replay[-open]]`` frame, ``nn-<mode>[-rel][-replay[-open]]`` mode."""
+    mode = planner.removesuffix("-open").removesuffix("-replay").removesuffix("-rel")
     return mode[3:] if mode.startswith("nn-") else "frame"
 
 
@@ -284,7 +285,8 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
             [p for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on] + \
-            ["nn" + ("" if m == "frame" else f"-{m}") + ("-replay" if args.nn_replay else "")
+            ["nn" + ("" if m == "frame" else f"-{m}") + ("-rel" if m == "probe" and args.nn_label == "relative"
+                                                          else "") + ("-replay" if args.nn_replay else "")
              + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
         for task in tasks:
             for protocol in args.protocol:
@@ -342,6 +344,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--nn-replay", action="store_true",
                    help="the retrieval rows execute the retrieved demo's recorded actions, not the IDM's "
                         "(rows `nn-<mode>-replay`)")
+    p.add_argument("--nn-label", choices=["object", "relative"], default="object",
+                   help="the probe lookup's labels: the object's position, or its offset from the gripper "
+                        "(rows `nn-probe-rel...`)")
     p.add_argument("--nn-open-loop", action="store_true",
                    help="the retrieval rows step along the demo retrieved first, as it went, instead of looking up "
                         "the nearest frame at every plan (rows `...-open`; with --nn-replay: its actions in order)")

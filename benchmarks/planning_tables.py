@@ -34,9 +34,10 @@ ANCHORS: dict[str, tuple[float, str, str, str]] = {
     "square": (0.46, "ldp-nogoal", "strict", "LDP paper, Square (robomimic PH demos, no goal image)"),
 }
 """task -> (published success, planner row it belongs to, protocol it matches, its setup); DESIGN.md §6."""
-PLANNERS = ["cem", "waypoint", "ldp", "ldp-nogoal", "nn", "nn-demo", "nn-actions", "nn-probe",
-            "nn-replay", "nn-demo-replay", "nn-actions-replay", "nn-probe-replay",
-            "nn-replay-open", "nn-demo-replay-open", "nn-actions-replay-open", "nn-probe-replay-open", "oracle", "random"]
+PLANNERS = ["cem", "waypoint", "ldp", "ldp-nogoal", "nn", "nn-demo", "nn-actions", "nn-probe", "nn-probe-rel",
+            "nn-replay", "nn-demo-replay", "nn-actions-replay", "nn-probe-replay", "nn-probe-rel-replay",
+            "nn-replay-open", "nn-demo-replay-open", "nn-actions-replay-open", "nn-probe-replay-open",
+            "nn-probe-rel-replay-open", "oracle", "random"]
 METHODS = ["tcwm", "dinowm", "simulator", "none"]
 PROTOCOLS = ["dinowm", "strict"]
 
@@ -48,7 +49,9 @@ NOTES = ("Ours: EfficientNet-Lite0 at 128 px, our own small datasets (`tcwm info
          "nearest training frame, `nn-demo` / `nn-actions` / `nn-probe` of one training demo followed forward, chosen "
          "by its first frame / by the first actions / by the object position (learnt from the demos' recorded states) "
          "a ridge map predicts from it (retrieval; model and data only); `-replay` rows execute the retrieved "
-         "demo's recorded actions instead of the IDM's, `-open` rows follow the demo retrieved first as it went. `oracle` is the same CEM with the simulator as the model; `random` is uniform random "
+         "demo's recorded actions instead of the IDM's, `-open` rows follow the demo retrieved "
+         "first as it went, `-rel` rows label the demos by the object's offset from the gripper. `oracle` is the "
+         "same CEM with the simulator as the model; `random` is uniform random "
          "actions with its own noise stream per model seed. Success over seeds: mean ± sample std (n = seeds); "
          "pooled: all episodes of all seeds with the 95 % Wilson interval. The published column quotes another "
          "setup (DINOv2 ViT-S at 224 px, thousands of trajectories, GPU-scale CEM) and is shown only beside the "

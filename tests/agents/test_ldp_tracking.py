@@ -157,7 +157,27 @@ def test_best_controllers_follow_the_index_demo_whose_start_label_is_nearest(set
     eps = [json.loads(line) for line in part.read_text().splitlines()]
     assert [e["source_episode"] for e in eps] == [sources[d.index].index for d in demos[:2]]
     assert {e["controller"] for e in eps} == {"replay"}
+    rel = ldp_tracking.run(root / "ldp", ckpt, held, ["best-replay"], episodes=2, successful_only=False,
+                           index_data=root / "train.h5", progress=False, label=dot, start="relative")
+    assert rel[0]["controller"] == "best-replay-rel"  # its own row beside the object-position one
     with pytest.raises(ValueError, match="--index-data"):
         ldp_tracking.run(root / "ldp", ckpt, held, ["best-idm"], episodes=1, successful_only=False, progress=False)
     with pytest.raises(ValueError, match="needs an object position"):
         start_label(task, 0, demos[0].states[0])
+
+
+def test_a_relative_start_label_is_the_objects_offset_from_the_gripper():
+    from agents.ldp_tracking import start_label
+
+    task = make_task("lift", image_size=16)
+    try:
+        task.reset(seed=4)
+        state = task.get_state()
+        world = start_label(task, 4, state)
+        rel = start_label(task, 4, state, "relative")
+        np.testing.assert_allclose(rel, world - np.asarray(task.eef_pos()), atol=1e-9)
+        assert world.shape == (3,) and np.linalg.norm(rel) > 0.01  # the gripper starts above, not at, the cube
+        with pytest.raises(ValueError, match="unknown start label"):
+            start_label(task, 4, state, "polar")
+    finally:
+        task.close()

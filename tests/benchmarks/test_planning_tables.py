@@ -119,6 +119,12 @@ def test_keys_separate_protocols_and_settings_and_every_planner_of_a_task_shares
                                                         "--no-ldp-nogoal", "--ldp-nn", "actions", "--nn-replay",
                                                         "--nn-open-loop", "--baselines"]))
     assert [c[2] for c in loop] == ["nn-actions-replay-open"] and planning.nn_mode(loop[0][2]) == "actions"
+    rel = planning.cells(planning.parser().parse_args(["--cem-tasks", "--ldp-tasks", "lift", "--seeds", "0",
+                                                       "--protocol", "strict", "--methods", "tcwm", "--no-ldp-goal",
+                                                       "--no-ldp-nogoal", "--ldp-nn", "actions", "probe", "--nn-label",
+                                                       "relative", "--nn-replay", "--baselines"]))
+    assert [c[2] for c in rel] == ["nn-actions-replay", "nn-probe-rel-replay"]  # the label is the probe's only
+    assert planning.nn_mode("nn-probe-rel-replay") == "probe"
 
 
 def test_rows_of_both_protocols_record_what_ran_and_are_reused(results, wm_runs, monkeypatch):
