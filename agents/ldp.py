@@ -41,6 +41,7 @@ from torch import Tensor
 from agents.common import as_single, split_frameskip
 from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
 from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data
+from agents.train_state import load_train_state, save_train_state
 from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model.windows import Normalizer
 from tcwm_gym.atomic import atomic_path, write_text_atomic
@@ -50,6 +51,8 @@ __all__ = ["LDPConfig", "LDPAgent", "train_ldp"]
 log = logging.getLogger(__name__)
 
 WEIGHTS, CONFIG = "ldp.pt", "ldp.json"
+STATE = "train_state.pt"
+"""The resumable training state, next to the outputs while training runs (removed when it completes)."""
 
 
 @dataclass(frozen=True)
@@ -298,7 +301,7 @@ def write_loss_curve(hist: dict[str, list[float]], out: Path) -> None:
 
 
 def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig(), out: str | Path | None = None,
-              progress: bool = True) -> dict[str, Any]:
+              progress: bool = True, checkpoint_every: int = 500) -> dict[str, Any]:
     """Train the latent planner and the IDM on a dataset's successful episodes, and save them.
 
     Args:
@@ -309,6 +312,8 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
         config: LDP settings.
         out: directory for ``ldp.pt`` / ``ldp.json`` / ``metrics.json`` (``None``: do not save).
         progress: show a progress bar.
+        checkpoint_every: with ``out``, write the training state (``train_state.pt``) every this many steps; a
+            killed run called again with the same settings and data resumes from it, with the same result.
 
     Returns:
         Metrics: first / final losses of both models, sample counts, time and whether the
@@ -335,9 +340,17 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
     sch = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
     acts = torch.from_numpy(data.actions).to(dev)
     hist: dict[str, list[float]] = {"planner": [], "idm": []}
+    modules = {"planner": planner, "idm": idm}
+    state_path = None if out is None else Path(out) / STATE
+    key = {"config": dataclasses.asdict(config), "data": data.summary, "latent_dim": d}
+    start, elapsed = 0, 0.0
+    if state_path is not None and (resumed := load_train_state(state_path, modules, opt, sch, gen, key)):
+        start, hist, elapsed = resumed["step"], resumed["hist"], resumed["elapsed_s"]
+        log.info("resuming LDP training from %s at step %d of %d", state_path, start, config.steps)
     t0 = time.perf_counter()
     bs = config.batch_size
-    for _ in tqdm(range(config.steps), desc="ldp", disable=not progress):
+    for step in tqdm(range(start, config.steps), desc="ldp", disable=not progress, initial=start,
+                     total=config.steps):
         w = gen.integers(0, len(data.now_idx), bs)
         x0 = z[data.plan_idx[w]]  # (B, H_p, d)
         goal = None
@@ -360,12 +373,17 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
         sch.step()
         hist["planner"].append(float(loss_p.detach()))
         hist["idm"].append(float(loss_i.detach()))
+        if state_path is not None and (step + 1) % max(1, checkpoint_every) == 0 and step + 1 < config.steps:
+            state_path.parent.mkdir(parents=True, exist_ok=True)
+            save_train_state(state_path, modules, opt, sch, step + 1, hist, gen, key,
+                             elapsed + time.perf_counter() - t0)
     tail = max(1, min(50, config.steps // 5))
     metrics = {
         "planner_loss_first": float(np.mean(hist["planner"][:tail])),
         "planner_loss": float(np.mean(hist["planner"][-tail:])),
         "idm_loss_first": float(np.mean(hist["idm"][:tail])), "idm_loss": float(np.mean(hist["idm"][-tail:])),
-        "steps": config.steps, "time_s": time.perf_counter() - t0, "latent_dim": d, **data.summary,
+        "steps": config.steps, "time_s": elapsed + time.perf_counter() - t0, "latent_dim": d,
+        **({"resumed_at_step": start} if start else {}), **data.summary,
     }
     log.info("LDP trained: planner loss %.4f -> %.4f, IDM loss %.4f -> %.4f in %.0fs",
              metrics["planner_loss_first"], metrics["planner_loss"], metrics["idm_loss_first"],
@@ -375,5 +393,6 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
         agent.save(out)
         write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2))
         write_loss_curve(hist, Path(out))
+        state_path.unlink(missing_ok=True)  # the run is complete: nothing to resume
         metrics["out"] = str(out)
     return metrics

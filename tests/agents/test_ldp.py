@@ -223,3 +223,45 @@ def test_patch_conditioned_agent_trains_saves_and_sees_where_things_are(setup, t
         LDPAgent.load(tmp_path / "p", wm)
     with pytest.raises(ValueError, match="condition"):
         LDPConfig(condition="pixels")
+
+
+def test_a_killed_training_resumes_from_its_state_with_the_same_result(setup, tmp_path, monkeypatch):
+    import torch
+
+    from agents import diffusion
+    from agents.ldp import STATE
+
+    _, path, cache, wm, _ = setup
+    cfg = dataclasses.replace(TINY, steps=12)
+    whole = train_ldp(wm, path, cache, cfg, tmp_path / "whole", progress=False, checkpoint_every=5)
+    calls = {"n": 0}
+    forward = diffusion.InverseDynamics.forward
+
+    def dies_at_step_8(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 8:
+            raise KeyboardInterrupt("killed")
+        return forward(self, *args, **kwargs)
+
+    monkeypatch.setattr(diffusion.InverseDynamics, "forward", dies_at_step_8)
+    with pytest.raises(KeyboardInterrupt):
+        train_ldp(wm, path, cache, cfg, tmp_path / "killed", progress=False, checkpoint_every=5)
+    monkeypatch.setattr(diffusion.InverseDynamics, "forward", forward)
+    assert (tmp_path / "killed" / STATE).exists() and not (tmp_path / "killed" / "ldp.pt").exists()
+    again = train_ldp(wm, path, cache, cfg, tmp_path / "killed", progress=False, checkpoint_every=5)
+    assert again["resumed_at_step"] == 5 and not (tmp_path / "killed" / STATE).exists()
+    assert again["idm_loss"] == pytest.approx(whole["idm_loss"]) and again["planner_loss"] == whole["planner_loss"]
+    a, b = (torch.load(tmp_path / d / "ldp.pt", weights_only=False) for d in ("whole", "killed"))
+    for k in a["planner"]:
+        torch.testing.assert_close(a["planner"][k], b["planner"][k])
+    # A state of other settings is not resumed; a truncated one is refused with the fix.
+    calls["n"] = 0
+    monkeypatch.setattr(diffusion.InverseDynamics, "forward", dies_at_step_8)
+    with pytest.raises(KeyboardInterrupt):
+        train_ldp(wm, path, cache, cfg, tmp_path / "other", progress=False, checkpoint_every=5)
+    monkeypatch.setattr(diffusion.InverseDynamics, "forward", forward)
+    fresh = train_ldp(wm, path, cache, dataclasses.replace(cfg, lr=1e-3), tmp_path / "other", progress=False)
+    assert "resumed_at_step" not in fresh and fresh["steps"] == 12
+    (tmp_path / "killed" / STATE).write_bytes(b"\x80\x02truncated")
+    with pytest.raises(ValueError, match="corrupt or truncated.*delete it"):
+        train_ldp(wm, path, cache, cfg, tmp_path / "killed", progress=False)
