@@ -217,9 +217,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if planner.startswith("ldp") else
                          "nn" if retrieval else planner, protocol=protocol,
                          nn_data=str(data) if retrieval and data is not None else None,
-                         nn_mode=nn_mode(planner), nn_replay="-replay" in planner,
-                         nn_open_loop=planner.endswith("-open"),
-                         nn_label="relative" if "-rel" in planner else "object",
+                         **nn_options(planner),
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
@@ -255,10 +253,19 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     return row
 
 
+def nn_options(planner: str) -> dict[str, Any]:
+    """The retrieval settings a row name ``nn[-<mode>][-rel][-replay[-open]]`` says (PlanEvalConfig's ``nn_*``)."""
+    base = planner.removesuffix("-open")
+    opened = base != planner
+    base, replay = base.removesuffix("-replay"), base.endswith("-replay")
+    base, rel = base.removesuffix("-rel"), base.endswith("-rel")
+    return {"nn_mode": base[3:] if base.startswith("nn-") else "frame", "nn_replay": replay,
+            "nn_open_loop": opened, "nn_label": "relative" if rel else "object"}
+
+
 def nn_mode(planner: str) -> str:
-    """The retrieval lookup a row name says: ``nn[-replay[-open]]`` frame, ``nn-<mode>[-rel][-replay[-open]]`` mode."""
-    mode = planner.removesuffix("-open").removesuffix("-replay").removesuffix("-rel")
-    return mode[3:] if mode.startswith("nn-") else "frame"
+    """The retrieval lookup a row name says (``frame`` for ``nn[-replay[-open]]``)."""
+    return nn_options(planner)["nn_mode"]
 
 
 def budget_label(want: dict[str, Any]) -> str:
