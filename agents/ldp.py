@@ -41,6 +41,7 @@ from torch import Tensor
 from agents.common import as_single, split_frameskip
 from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
 from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data
+from agents.ldp_loss import write_loss_curve
 from agents.train_state import load_train_state, save_train_state
 from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model.windows import Normalizer
@@ -268,36 +269,6 @@ class LDPAgent:
         idm.load_state_dict(state["idm"])
         norm = Normalizer(state["latent_mean"].numpy(), state["latent_std"].numpy())
         return cls(wm, planner, idm, cfg, norm, dims, seed=seed, cond_norm=cond_norm)
-
-
-def loss_curve(hist: dict[str, list[float]], every: int = 0) -> list[dict[str, float]]:
-    """Per-step losses averaged over consecutive blocks of ``every`` steps (default: ~100 points)."""
-    n = len(hist["planner"])
-    every = every or max(1, n // 100)
-    return [{"step": min(i + every, n), "planner_loss": float(np.mean(hist["planner"][i:i + every])),
-             "idm_loss": float(np.mean(hist["idm"][i:i + every]))} for i in range(0, n, every)]
-
-
-def write_loss_curve(hist: dict[str, list[float]], out: Path) -> None:
-    """``loss.csv`` and ``loss.png``: the training losses of planner and IDM (block means), log scale."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    rows = loss_curve(hist)
-    lines = ["step,planner_loss,idm_loss"] + [f"{r['step']},{r['planner_loss']},{r['idm_loss']}" for r in rows]
-    write_text_atomic(out / "loss.csv", "\n".join(lines) + "\n")
-    fig = Figure(figsize=(5, 3))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for key in ("planner_loss", "idm_loss"):
-        ax.plot([r["step"] for r in rows], [r[key] for r in rows], label=key.replace("_", " "))
-    ax.set_yscale("log")
-    ax.set_xlabel("optimiser step")
-    ax.set_ylabel("denoising MSE")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(out / "loss.png", suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100)
 
 
 def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig(), out: str | Path | None = None,

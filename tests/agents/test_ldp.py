@@ -98,14 +98,6 @@ def test_train_ldp_writes_files_and_lowers_both_losses(setup):
     assert json.loads((out / "metrics.json").read_text())["idm_pairs"] == m["idm_pairs"]
 
 
-def test_loss_curve_averages_blocks_of_steps():
-    from agents.ldp import loss_curve
-
-    rows = loss_curve({"planner": [4.0, 2.0, 1.0, 1.0, 0.5], "idm": [2.0, 2.0, 1.0, 1.0, 3.0]}, every=2)
-    assert [r["step"] for r in rows] == [2, 4, 5]
-    assert [r["planner_loss"] for r in rows] == [3.0, 1.0, 0.5] and rows[2]["idm_loss"] == 3.0
-
-
 def test_loaded_agent_acts_in_the_action_box(setup):
     root, _, _, wm, _ = setup
     agent = LDPAgent.load(root / "ldp", wm, seed=0)
