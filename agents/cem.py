@@ -41,7 +41,7 @@ import torch
 from torch import Tensor
 
 from agents.common import split_frameskip
-from agents.objectives import CostFn, latent_goal_cost
+from agents.objectives import PROPRIO_DIMS, CostFn, latent_goal_cost
 
 __all__ = ["CEMConfig", "ActionScale", "CEMPlanner", "latent_goal_cost", "CEMAgent", "CostFn", "StopFn"]
 
@@ -71,6 +71,8 @@ class CEMConfig:
     """Model steps of each plan executed before replanning (DINO-WM: 5 = 25 env steps at frameskip 5)."""
     alpha_proprio: float = 0.0
     """Weight of the proprio term of the cost (DINO-WM: 0 for Maze, 1 for Push-T/Wall)."""
+    proprio_dims: str = "all"
+    """Proprio dims the proprio-head term compares: all, or positions (the goal pose without its velocities)."""
     max_replans: int = 50
     """Bounded replanning budget per episode (DINO-WM's max_iter=null replans forever)."""
     seed: int = 0
@@ -90,6 +92,8 @@ class CEMConfig:
             raise ValueError(f"CEMConfig needs 0 <= min_std <= init_std, got {self.min_std} / {self.init_std}")
         if self.alpha_proprio < 0:
             raise ValueError(f"CEMConfig.alpha_proprio={self.alpha_proprio} must be >= 0")
+        if self.proprio_dims not in PROPRIO_DIMS:
+            raise ValueError(f"CEMConfig.proprio_dims={self.proprio_dims!r} is not one of {PROPRIO_DIMS}")
 
 
 class ActionScale:
@@ -278,7 +282,8 @@ class CEMAgent:
             stop: early-stop callback on the current mean (see :meth:`CEMPlanner.optimize`).
         """
         cfg = self.config
-        cost = latent_goal_cost(self.wm, z_hist, z_goal, cfg.alpha_proprio, goal_proprio, a_hist, self.rollout)
+        cost = latent_goal_cost(self.wm, z_hist, z_goal, cfg.alpha_proprio, goal_proprio, a_hist, self.rollout,
+                                proprio_dims=cfg.proprio_dims)
         return self.optimize(cost, init_mean=init_mean, stop=stop)
 
     def _receding(self, make_plan: Callable[[Tensor | None], np.ndarray]) -> np.ndarray:

@@ -21,11 +21,19 @@ depends on what the model has (:func:`proprio_term_kind`):
 
 A model with none of these (``muzero``, or tcwm without both heads) has no proprio term;
 asking for one is an error that names the fix.
+
+``proprio_dims="positions"`` restricts the proprio-head term to the proprio dims that are not
+velocities (:func:`position_dims`, by the task's proprio names). A goal is a pose: its success
+tests compare positions (qpos, x-y), while the goal frame's velocities are whatever the motion
+that produced it had, so matching them at the last planned step asks the arm to pass through
+the goal at that speed rather than to stop there.
 """
 
 from __future__ import annotations
 
 from typing import Any, Callable, Literal
+
+import re
 
 import numpy as np
 import torch
@@ -33,12 +41,31 @@ from torch import Tensor
 
 from agents.common import as_history, as_single
 
-__all__ = ["CostFn", "latent_goal_cost", "proprio_term_kind"]
+__all__ = ["CostFn", "latent_goal_cost", "proprio_term_kind", "position_dims", "PROPRIO_DIMS"]
 
 CostFn = Callable[[Tensor], Tensor]
 """Batched cost: actions ``(N, K, dA)`` -> costs ``(N,)`` (lower is better)."""
 
 ProprioTerm = Literal["channels", "head", "zs"]
+ProprioDims = Literal["all", "positions"]
+PROPRIO_DIMS: tuple[str, ...] = ("all", "positions")
+"""Which proprio dims the proprio-head term compares (``positions``: all but the velocities)."""
+# Velocity names of the tasks' proprio: dm-control `velocity[i]`, robosuite `*_vel[i]` / `*_qvel[i]`,
+# the 2-D tasks' `vx`, `vy` and Push-T's `agent_vx`.
+_VELOCITY = re.compile(r"(^|_)(q?vel|velocity|v[xyz])$")
+
+
+def position_dims(names: Any) -> np.ndarray:
+    """Indices of the proprio dims that are not velocities, from the task's ``proprio_names``.
+
+    Raises:
+        ValueError: no name is a velocity (nothing to leave out) or every name is one.
+    """
+    keep = [i for i, n in enumerate(names) if not _VELOCITY.search(str(n).split("[")[0])]
+    if not keep or len(keep) == len(names):
+        raise ValueError(f"proprio {tuple(names)} has {'no' if keep else 'only'} velocity dims to leave out; "
+                         "use --proprio-dims all")
+    return np.asarray(keep, dtype=np.int64)
 
 
 def proprio_term_kind(wm: Any) -> ProprioTerm:
@@ -58,8 +85,8 @@ def proprio_term_kind(wm: Any) -> ProprioTerm:
 
 
 def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: float = 0.0,
-                     goal_proprio: Any = None, a_hist: Any = None, rollout: Callable[..., Any] | None = None
-                     ) -> CostFn:
+                     goal_proprio: Any = None, a_hist: Any = None, rollout: Callable[..., Any] | None = None,
+                     proprio_dims: ProprioDims = "all") -> CostFn:
     """DINO-WM's planning objective for a :class:`~tcwm_gym.world_model.TCWMWorldModel`.
 
     Args:
@@ -91,6 +118,10 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
             raise ValueError("alpha_proprio > 0 needs goal_proprio (the goal's raw proprio vector); a goal image "
                              "needs goal_proprio in reset(options=...)")
         gp = wm.proprio_norm(torch.as_tensor(np.asarray(goal_proprio, np.float32), device=dev).reshape(1, -1))
+    keep = _kept_proprio(wm, proprio_dims, kind if alpha_proprio > 0 else None)
+    if keep is not None:
+        keep = torch.as_tensor(keep, device=dev)
+        gp = gp[:, keep]
     if kind == "zs":
         dims = torch.as_tensor(wm.task_dims, device=dev)
         g_zs = zg.mean(-2)[dims]
@@ -107,9 +138,28 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
             return c + alpha_proprio * prop.pow(2).mean((1, 2)) if alpha_proprio > 0 else c
         c = (z_last - zg).pow(2).mean((1, 2))
         if use_head:
-            c = c + alpha_proprio * (wm.proprio_norm(out[1][:, -1]) - gp).pow(2).mean(1)
+            pred = wm.proprio_norm(out[1][:, -1])
+            c = c + alpha_proprio * ((pred if keep is None else pred[:, keep]) - gp).pow(2).mean(1)
         elif kind == "zs":
             c = c + alpha_proprio * (z_last.mean(-2)[:, dims] - g_zs).pow(2).mean(1)
         return c
 
     return cost
+
+
+def _kept_proprio(wm: Any, proprio_dims: str, kind: ProprioTerm | None) -> np.ndarray | None:
+    """The proprio-head dims compared (``None``: all), or an error where ``positions`` cannot apply."""
+    if proprio_dims not in PROPRIO_DIMS:
+        raise ValueError(f"proprio_dims={proprio_dims!r} is not one of {PROPRIO_DIMS}")
+    if proprio_dims == "all" or kind is None:  # alpha = 0: no proprio term to restrict
+        return None
+    if kind != "head":
+        raise ValueError(f"--proprio-dims positions needs a proprio head (it restricts the head's term); this "
+                         f"{wm.method} model's proprio term is its {kind}: use --proprio-dims all")
+    from tcwm_gym.tasks import task_spec
+
+    names = task_spec(wm.task).proprio_names
+    if len(names) != int(wm.header["proprio_dim"]):
+        raise ValueError(f"the checkpoint's proprio has {wm.header['proprio_dim']} dims, {wm.task}'s names "
+                         f"{len(names)}: use --proprio-dims all")
+    return position_dims(names)

@@ -109,6 +109,8 @@ class PlanEvalConfig:
     """Model steps executed before replanning; None: strict 5, dinowm the whole plan, LDP its trained H_a."""
     alpha_proprio: float | None = None
     """Weight of the proprio term of the CEM cost; None: 0 (dinowm on Wall and Push-T: 1)."""
+    proprio_dims: Literal["all", "positions"] = "all"
+    """Proprio dims of the proprio-head term: all, or positions (the goal pose, its velocities left out)."""
     max_replans: int | None = None
     """Plans per episode at most; None: 50."""
     agent_seed: int | None = None
@@ -153,7 +155,8 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
 
         ccfg = CEMConfig(horizon=st.horizon, samples=st.samples, topk=st.topk, iterations=st.iterations,
                          execute=st.execute, min_std=st.min_std, max_replans=st.max_replans, seed=cfg.seed,
-                         alpha_proprio=0.0 if cfg.planner == "oracle" else st.alpha_proprio)
+                         alpha_proprio=0.0 if cfg.planner == "oracle" else st.alpha_proprio,
+                         proprio_dims=cfg.proprio_dims)
         if cfg.planner == "oracle":
             return OracleAgent(wm, ccfg, env)
         cem = CEMAgent(wm, ccfg, rollout=env.imagine)
@@ -328,7 +331,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
     for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
-                         ("nn_label", "object")):
+                         ("nn_label", "object"), ("proprio_dims", "all")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

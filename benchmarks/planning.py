@@ -168,6 +168,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
     reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
     if args.alpha_proprio is not None:  # absent unless set, so the protocol's default keeps its rows
         reach["alpha_proprio"] = args.alpha_proprio
+    if getattr(args, "proprio_dims", "all") != "all":  # likewise
+        reach["proprio_dims"] = args.proprio_dims
     return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
 
 
@@ -185,6 +187,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
         own = {"execute": st["execute"]}
     else:
         own = {k: st[k] for k in ("horizon", "samples", "topk", "iterations", "execute", "min_std", "alpha_proprio")}
+        if summary["config"].get("proprio_dims", "all") != "all":
+            own["proprio_dims"] = summary["config"]["proprio_dims"]
         if planner == "waypoint":
             wp = summary["waypoint"]
             own.update(wp_lookahead=wp["lookahead"], wp_stride=wp["stride"], wp_nodes=wp["nodes"])
@@ -222,6 +226,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
                          goal_h=want.get("goal_h", GOAL_H), alpha_proprio=want.get("alpha_proprio"),
+                         proprio_dims=want.get("proprio_dims", "all"),
                          agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
                          wp_lookahead=args.wp_lookahead,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
@@ -283,6 +288,7 @@ def budget_label(want: dict[str, Any]) -> str:
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
     reach = f"g{want['goal_h']}" if "goal_h" in want else f"h{v(want['horizon'])}-x{v(want['execute'])}"
     reach += f"-a{want['alpha_proprio']}" if "alpha_proprio" in want else ""
+    reach += "-pos" if want.get("proprio_dims") == "positions" else ""
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
 
 
@@ -328,6 +334,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--goal-h", type=int, default=5, help="dinowm: goal distance and horizon in model steps")
     p.add_argument("--alpha-proprio", type=float, default=None,
                    help="CEM's weight of the proprio term (default: the protocol's; its own rows when set)")
+    p.add_argument("--proprio-dims", default="all", choices=["all", "positions"],
+                   help="proprio dims of that term: all, or positions (velocities left out; its own rows, budget -pos)")
     p.add_argument("--ldp-steps", type=int, default=ldp.steps, help="LDP training steps")
     p.add_argument("--ldp-horizon", type=int, default=ldp.horizon, help="LDP planned latents H_p")
     p.add_argument("--ldp-execute", type=int, default=ldp.execute, help="LDP executed steps H_a")

@@ -11,7 +11,7 @@ import torch
 
 import agents.cem as cem_module
 from agents.cem import CEMAgent, CEMConfig
-from agents.objectives import latent_goal_cost, proprio_term_kind
+from agents.objectives import latent_goal_cost, position_dims, proprio_term_kind
 from agents.plan_eval import PlanEvalConfig, run_plan_eval
 from tcwm_gym.envs.planning_env import TCWMPlanningEnv
 from tcwm_gym.world_model import load_world_model
@@ -90,9 +90,9 @@ def test_plan_eval_passes_the_goal_proprio(tmp_path, wall_checkpoint, monkeypatc
     seen = []
     real = cem_module.latent_goal_cost
 
-    def spy(wm, z_hist, z_goal, alpha, goal_proprio, *rest):
+    def spy(wm, z_hist, z_goal, alpha, goal_proprio, *rest, **kw):
         seen.append((alpha, None if goal_proprio is None else np.array(goal_proprio)))
-        return real(wm, z_hist, z_goal, alpha, goal_proprio, *rest)
+        return real(wm, z_hist, z_goal, alpha, goal_proprio, *rest, **kw)
 
     monkeypatch.setattr(cem_module, "latent_goal_cost", spy)
     cfg = PlanEvalConfig(checkpoint=str(wall_checkpoint[0]), episodes=1, max_steps=4, horizon=2, samples=8, topk=2,
@@ -102,3 +102,62 @@ def test_plan_eval_passes_the_goal_proprio(tmp_path, wall_checkpoint, monkeypatc
     env = TCWMPlanningEnv("wall", wall_checkpoint[0])
     env.reset(seed=99)
     np.testing.assert_allclose(seen[0][1], env.goal_proprio)  # episode 0 = seed 99: that episode's goal
+
+
+def test_position_dims_leave_out_every_tasks_velocities():
+    from tcwm_gym.tasks import task_spec
+
+    assert position_dims(task_spec("wall").proprio_names).tolist() == [0, 1]
+    assert position_dims(task_spec("pusht").proprio_names).tolist() == [0, 1, 4]  # contact is not a velocity
+    assert position_dims(task_spec("reacher").proprio_names).tolist() == [0, 1, 2, 3]
+    lift = task_spec("lift").proprio_names
+    kept = [lift[i] for i in position_dims(lift)]
+    assert len(kept) == len(lift) - 9 and not any("vel" in n for n in kept) and "robot0_eef_pos[0]" in kept
+    with pytest.raises(ValueError, match="no velocity"):
+        position_dims(("x", "y"))
+    with pytest.raises(ValueError, match="only velocity"):
+        position_dims(("vx", "vy"))
+
+
+def test_positions_term_compares_the_head_without_velocities(wm):
+    z = wm.encode_tokens(torch.randn(2, 4, 24), np.zeros((2, 4), np.float32))
+    acts = torch.rand(5, 3, 4) * 2 - 1
+    goal_p = np.array([10.0, 20.0, 3.0, -3.0], np.float32)
+    _, p = wm.rollout(z[:1, None].expand(5, 1, 4, 16), acts, return_proprio=True)
+    c0 = latent_goal_cost(wm, z[0], z[1])(acts)
+    c_all = latent_goal_cost(wm, z[0], z[1], alpha_proprio=2.0, goal_proprio=goal_p)(acts)
+    c_pos = latent_goal_cost(wm, z[0], z[1], alpha_proprio=2.0, goal_proprio=goal_p, proprio_dims="positions")(acts)
+    diff = wm.proprio_norm(p[:, -1]) - wm.proprio_norm(torch.as_tensor(goal_p).reshape(1, -1))
+    torch.testing.assert_close(c_pos - c0, 2.0 * diff[:, :2].pow(2).mean(1))  # Wall: x, y of (x, y, vx, vy)
+    torch.testing.assert_close(c_all - c0, 2.0 * diff.pow(2).mean(1))
+    assert not torch.allclose(c_pos, c_all)
+
+
+def test_positions_term_needs_a_proprio_head(wm):
+    z = wm.encode_tokens(torch.randn(2, 4, 24), np.zeros((2, 4), np.float32))
+    for m in (_variant(wm, use_sdyn=False), _variant(wm, method="dinowm")):
+        with pytest.raises(ValueError, match="--proprio-dims all"):
+            latent_goal_cost(m, z[0], z[1], alpha_proprio=1.0, goal_proprio=np.zeros(4), proprio_dims="positions")
+        latent_goal_cost(m, z[0], z[1], proprio_dims="positions")  # alpha 0: no term to restrict, no error
+    with pytest.raises(ValueError, match="not one of"):
+        CEMConfig(proprio_dims="speeds")
+
+
+def test_plan_eval_passes_the_proprio_dims(tmp_path, wall_checkpoint, monkeypatch):
+    seen = []
+    real = cem_module.latent_goal_cost
+
+    def spy(*args, **kw):
+        seen.append(kw.get("proprio_dims"))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(cem_module, "latent_goal_cost", spy)
+    cfg = PlanEvalConfig(checkpoint=str(wall_checkpoint[0]), episodes=1, max_steps=2, horizon=2, samples=8, topk=2,
+                         iterations=1, execute=1, alpha_proprio=1.0, proprio_dims="positions",
+                         out=str(tmp_path / "p"), strip_episodes=0)
+    s = run_plan_eval(cfg, progress=False)
+    assert seen and set(seen) == {"positions"} and s["config"]["proprio_dims"] == "positions"
+    from agents.plan_eval import _fingerprint
+
+    assert "proprio_dims" in _fingerprint(cfg)
+    assert "proprio_dims" not in _fingerprint(PlanEvalConfig(checkpoint=str(wall_checkpoint[0])))  # old logs resume

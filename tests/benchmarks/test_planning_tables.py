@@ -261,6 +261,12 @@ def test_a_proprio_weight_is_its_own_settings_and_reaches_the_planner(results, w
     r = planning.run_row("wall", "strict", "cem", "tcwm", 0, args)
     assert "alpha_proprio=1.0" in r["settings"] and "-a1.0-" in r["budget"]
     assert "alpha_proprio=0.0" in planning.run_row("wall", "strict", "cem", "tcwm", 0, clean)["settings"]
+    pos = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--alpha-proprio", "1",
+                                        "--proprio-dims", "positions"])
+    assert planning.settings_id(planning.requested(pos, "strict", False)) != \
+        planning.settings_id(planning.requested(args, "strict", False))
+    r = planning.run_row("wall", "strict", "cem", "tcwm", 0, pos)
+    assert "proprio_dims=positions" in r["settings"] and "-a1.0-pos-" in r["budget"]
 
 
 def test_waypoint_rows_are_their_own_cells_and_record_the_lookahead(results, wm_runs):
