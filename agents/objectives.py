@@ -31,9 +31,8 @@ the goal at that speed rather than to stop there.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Literal
-
 import re
+from typing import Any, Callable, Literal
 
 import numpy as np
 import torch
