@@ -84,6 +84,8 @@ def checkpoint(wm_runs: str | Path, task: str, model: str, seed: int) -> Path:
     """
     if str(wm_runs) == "shipped":
         return shipped_run(task, model, seed)
+    if str(wm_runs).startswith("shipped:"):
+        return recipe_run(task, model, seed, str(wm_runs).split(":", 1)[1])
     path = Path(wm_runs) / task / f"{model}-s{seed}" / "best.safetensors"
     if not path.exists():
         raise FileNotFoundError(f"{path} missing: run `python -m benchmarks.world_model --tasks {task} "
@@ -111,7 +113,29 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
     if not src.exists():
         extra = "" if seed == 0 else f" --seed {seed} --work-dir runs/defaults-s{seed} --out {src}"
         raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}{extra}` first")
-    run = Path(root) / task / f"tcwm-s{seed}"
+    return _linked(src, Path(root) / task / f"tcwm-s{seed}")
+
+
+def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path = SHIPPED_RUNS) -> Path:
+    """``--wm-runs shipped:<recipe>``: the shipped recipe changed as ``recipe`` names, e.g. ``random`` (its
+    behaviour policy), committed as ``benchmarks/checkpoints/<task>-<recipe>-s<seed>.safetensors`` and linked
+    as ``<root>-<recipe>/<task>/tcwm-s<seed>/best.safetensors``. Its rows are their own (:func:`requested`).
+
+    Raises:
+        FileNotFoundError: another method, or the checkpoint is not built yet.
+    """
+    if model != "tcwm":
+        raise FileNotFoundError(f"--wm-runs shipped:{recipe} holds TC-WM only, not {model}: pass --methods tcwm")
+    src = seed_checkpoint(task, seed, recipe)
+    if not src.exists():
+        raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task} --seed {seed} "
+                                f"--work-dir runs/defaults-{recipe}-s{seed} --out {src}` with the options "
+                                f"'{recipe}' stands for (e.g. --policy random) first")
+    return _linked(src, Path(f"{root}-{recipe}") / task / f"tcwm-s{seed}")
+
+
+def _linked(src: Path, run: Path) -> Path:
+    """``run/best.safetensors`` (and its ``.json``) linked to ``src``: plan logs land beside the links."""
     run.mkdir(parents=True, exist_ok=True)
     for ext in (".safetensors", ".json"):
         link, target = run / f"best{ext}", src.with_suffix(ext).resolve()
@@ -121,9 +145,11 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
     return run / "best.safetensors"
 
 
-def seed_checkpoint(task: str, seed: int) -> Path:
-    """Where the seed-``seed`` rebuild of ``task``'s shipped recipe is kept (committed, ~1.5 MB)."""
-    return SEED_CHECKPOINTS / f"{task}-s{seed}.safetensors"
+def seed_checkpoint(task: str, seed: int, recipe: str | None = None) -> Path:
+    """Where the seed-``seed`` rebuild of ``task``'s shipped recipe (or of the variant ``recipe``) is kept
+    (committed, ~1.5 MB)."""
+    return SEED_CHECKPOINTS / (f"{task}-s{seed}.safetensors" if recipe is None else
+                               f"{task}-{recipe}-s{seed}.safetensors")
 
 
 def row_key(task: str, protocol: str, planner: str, method: str, seed: int, settings_id: str) -> str:
@@ -162,6 +188,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
+    if str(args.wm_runs).startswith("shipped:"):  # another recipe's models: their own rows, never the shipped ones'
+        base["recipe"] = str(args.wm_runs).split(":", 1)[1]
     if ldp_task:
         return {**base, "ldp": {k: v for k, v in ldp_settings(args, True, task).items() if k != "goal_conditioned"}}
     # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
@@ -279,7 +307,7 @@ def budget_label(want: dict[str, Any]) -> str:
         return "p" if x is None else str(x)
 
     tail = f"e{want['episodes']}-r{v(want['max_replans'])}-t{v(want['max_steps'])}" + (
-        f"-{want['perturb']}" if "perturb" in want else "")
+        f"-{want['perturb']}" if "perturb" in want else "") + (f"-m{want['recipe']}" if "recipe" in want else "")
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
@@ -372,7 +400,8 @@ def parser() -> argparse.ArgumentParser:
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
                    help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k: "
-                        "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`)")
+                        "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`), "
+                        "or `shipped:RECIPE`: a changed recipe's TASK-RECIPE-sK.safetensors there, as its own rows")
     p.add_argument("--rerun", action="store_true",
                    help="evaluate the requested rows again even where kept (e.g. for newer episode columns); "
                         "the new row replaces the kept one")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DefaultRecipe", "RECIPES", "prepare_default_data", "build_default"]
+__all__ = ["DefaultRecipe", "RECIPES", "prepare_default_data", "build_default", "rebuild_command"]
 
 log = logging.getLogger(__name__)
 
@@ -118,6 +118,13 @@ def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed
     return data, cache
 
 
+def rebuild_command(task: str, seed: int, overrides: dict[str, Any]) -> str:
+    """The ``tcwm build-default`` command that rebuilds a checkpoint, its recipe overrides included
+    (a changed recipe is not the shipped one, so its header must say how it differs)."""
+    flags = "".join(f" --{k.replace('_', '-')} {v}" for k, v in sorted(overrides.items()))
+    return f"tcwm build-default {task} --seed {seed}{flags}"
+
+
 def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, out: str | Path | None = None,
                   progress: bool = True, **recipe_overrides: Any) -> dict[str, Any]:
     """Build (or rebuild) the default checkpoint of ``task``; returns the held-out summary.
@@ -147,7 +154,7 @@ def build_default(task: str, work_dir: str | Path = "runs/defaults", seed: int =
     metrics = evaluate(run / "best.safetensors", data, out_dir=run / "eval", progress=progress)
     weights, head = read_checkpoint(run / "best.safetensors")
     head.pop("format", None)
-    head["recipe"] = {"command": f"tcwm build-default {task} --seed {seed}", **dataclasses.asdict(recipe),
+    head["recipe"] = {"command": rebuild_command(task, seed, recipe_overrides), **dataclasses.asdict(recipe),
                       "seed": seed, "encoder": "efficientnet-lite0", "profile": "cpu"}
     head["metrics"] = {**head.get("metrics", {}), "heldout": metrics["summary"]}
     dest = Path(out) if out else default_checkpoint(task)

@@ -40,3 +40,11 @@ def test_a_dataset_of_another_policy_is_not_reused(tmp_path):
         check_policy(path, "drift")
     assert recipe_policy("wall", RECIPES["wall"]) == (RECIPES["wall"].policy or "random")
     assert recipe_policy("pusht", DefaultRecipe(episodes=1)) == "mixed"
+
+
+def test_rebuild_command_names_the_recipe_overrides():
+    from tcwm_gym.defaults import rebuild_command
+
+    assert rebuild_command("wall", 0, {}) == "tcwm build-default wall --seed 0"
+    assert rebuild_command("reacher", 1, {"policy": "random", "episodes": 40}) == \
+        "tcwm build-default reacher --seed 1 --episodes 40 --policy random"

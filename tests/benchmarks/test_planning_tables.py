@@ -324,6 +324,27 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
         planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
 
 
+def test_a_changed_recipe_is_its_own_models_and_rows(tmp_path, monkeypatch, wm_runs):
+    """`--wm-runs shipped:<recipe>` links benchmarks/checkpoints/<task>-<recipe>-s<k> and keys its rows apart."""
+    monkeypatch.setattr(planning, "SEED_CHECKPOINTS", tmp_path / "seeds")
+    with pytest.raises(FileNotFoundError, match="build-default wall --seed 0 --work-dir runs/defaults-random-s0"):
+        planning.checkpoint("shipped:random", "wall", "tcwm", 0)
+    (tmp_path / "seeds").mkdir()
+    for ext in (".safetensors", ".json"):
+        shutil.copy(wm_runs / "wall" / "tcwm-s0" / f"best{ext}", tmp_path / "seeds" / f"wall-random-s0{ext}")
+    path = planning.recipe_run("wall", "tcwm", 0, "random", root=tmp_path / "shipped")
+    assert path == tmp_path / "shipped-random" / "wall" / "tcwm-s0" / "best.safetensors"
+    assert path.resolve() == (tmp_path / "seeds" / "wall-random-s0.safetensors").resolve()
+    with pytest.raises(FileNotFoundError, match="TC-WM only"):
+        planning.recipe_run("wall", "dinowm", 0, "random", root=tmp_path / "shipped")
+    shipped = planning.parser().parse_args([*TINY, "--wm-runs", "shipped"])
+    changed = planning.parser().parse_args([*TINY, "--wm-runs", "shipped:random"])
+    want = planning.requested(changed, "strict", False)
+    assert want["recipe"] == "random" and "recipe" not in planning.requested(shipped, "strict", False)
+    assert planning.settings_id(want) != planning.settings_id(planning.requested(shipped, "strict", False))
+    assert planning.budget_label(want).endswith("-mrandom")
+
+
 def test_rerun_evaluates_a_kept_row_again_and_replaces_it(results, wm_runs):
     args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--protocol", "strict",
                                          "--cem-tasks", "wall", "--methods", "tcwm", "--seeds", "0"])
