@@ -34,7 +34,7 @@ TARGETS: dict[str, tuple[float, float, float, float]] = {
 }
 """Per task family: latent NMSE h=1 / h=5 at most, proprio R² from the predicted latent h=1 / h=5 at least."""
 
-COLUMNS = ["task", "seed", "episodes", "frames", "train_windows", "steps", "best_step", "minutes", "threads", "load1", "lr",
+COLUMNS = ["task", "seed", "recipe", "episodes", "frames", "train_windows", "steps", "best_step", "minutes", "threads", "load1", "lr",
            "nmse_h1", "nmse_h5", "r2_h1", "r2_h5", "targets", "meets", "zs_dims", "d_z", "a4_zs_r2", "a4_zc_r2",
            "a4_zs_r2_per_dim", "a4_zc_r2_per_dim", "size_mb", "commit", "date"]
 
@@ -54,7 +54,8 @@ def row_of(path: Path) -> dict[str, Any]:
                                             "state_r2_proprio_h5")]
     vals = [math.nan if v is None else float(v) for v in vals]
     meets = vals[0] <= t[0] and vals[1] <= t[1] and vals[2] >= t[2] and vals[3] >= t[3]
-    return {"task": head["task"], "seed": head.get("recipe", {}).get("seed", tr.get("seed")), "episodes": size.get("episodes", head.get("recipe", {}).get("episodes")),
+    return {"task": head["task"], "seed": head.get("recipe", {}).get("seed", tr.get("seed")),
+            "recipe": recipe_overrides(head), "episodes": size.get("episodes", head.get("recipe", {}).get("episodes")),
             "frames": size.get("frames"), "train_windows": size.get("train_windows"),
             "steps": tr.get("steps", tr.get("step")), "best_step": tr.get("step"),
             "minutes": tr.get("minutes"), "threads": tr.get("threads"), "load1": tr.get("load1"), "lr": tr.get("lr"),
@@ -64,6 +65,13 @@ def row_of(path: Path) -> dict[str, Any]:
             "a4_zs_r2": a4.get("z_s_r2"), "a4_zc_r2": a4.get("z_c_r2"),
             "a4_zs_r2_per_dim": a4.get("z_s_r2_per_dim"), "a4_zc_r2_per_dim": a4.get("z_c_r2_per_dim"),
             "size_mb": round(path.stat().st_size / 2**20, 2), "commit": tr.get("commit"), "date": tr.get("date")}
+
+
+def recipe_overrides(head: dict[str, Any]) -> str:
+    """How a build's recipe differs from the shipped one: the flags after ``--seed K`` of its rebuild command
+    (``""``: the shipped recipe)."""
+    words = str(head.get("recipe", {}).get("command", "")).split()
+    return " ".join(words[words.index("--seed") + 2:]) if "--seed" in words else ""
 
 
 CURVE_COLUMNS = ["step", "minutes", "nmse_h1", "r2_h1", "total"]
@@ -116,7 +124,8 @@ def main() -> None:
         write_results("checkpoint_seeds", seeds, "Shipped recipes rebuilt with other seeds (held-out episodes)",
                       columns=COLUMNS,
                       notes="Seed 0 is the shipped checkpoint; seed k its recipe rebuilt by `tcwm build-default "
-                            "TASK --seed k` (own data, split and training; benchmarks/checkpoints/). Columns as in "
+                            "TASK --seed k` (own data, split and training; benchmarks/checkpoints/); `recipe` names "
+                            "the options a changed recipe was built with (empty: the shipped recipe). Columns as in "
                             "checkpoints.md.")
 
 
@@ -125,7 +134,8 @@ def seed_rows(shipped: list[dict[str, Any]], folder: Path | None = None) -> list
     folder = folder or SEED_CHECKPOINTS
     rebuilt = [row_of(p) for p in sorted(folder.glob("*-s*.safetensors"))]
     tasks = {r["task"] for r in rebuilt}
-    return sorted([r for r in shipped if r["task"] in tasks] + rebuilt, key=lambda r: (r["task"], r["seed"] or 0))
+    return sorted([r for r in shipped if r["task"] in tasks] + rebuilt,
+                  key=lambda r: (r["task"], r["recipe"], r["seed"] or 0))
 
 
 if __name__ == "__main__":

@@ -70,3 +70,16 @@ def test_seed_rebuilds_sit_beside_their_tasks_shipped_row(wall_checkpoint, tmp_p
     rows = seed_rows(shipped, tmp_path)
     assert [(r["task"], r["seed"]) for r in rows] == [("wall", 0), ("wall", 1), ("wall", 2)]  # pusht: no rebuild
     assert seed_rows(shipped, tmp_path / "none") == []
+
+
+def test_a_changed_recipe_is_named_in_its_row(wall_checkpoint, tmp_path):
+    from benchmarks.checkpoints import recipe_overrides
+
+    weights, head = read_checkpoint(wall_checkpoint[0])
+    head.pop("format", None)
+    assert recipe_overrides(head) == ""  # no recipe recorded: nothing changed
+    head["recipe"] = {"command": "tcwm build-default wall --seed 0"}
+    assert recipe_overrides(head) == ""
+    head["recipe"] = {"command": "tcwm build-default wall --seed 2 --policy random"}
+    save_checkpoint(tmp_path / "wall-random-s2.safetensors", weights, head)
+    assert row_of(tmp_path / "wall-random-s2.safetensors")["recipe"] == "--policy random"
