@@ -10,7 +10,7 @@ import shutil
 import pytest
 
 from agents.common import wilson_interval
-from benchmarks import common, planning, planning_ldp, planning_tables, planning_timing
+from benchmarks import common, planning, planning_ldp, planning_models, planning_tables, planning_timing
 from conftest import TINY_MODEL, build_wall_checkpoint
 
 TINY = ["--samples", "8", "--topk", "2", "--iterations", "1", "--horizon", "2", "--execute", "2", "--goal-h", "2",
@@ -304,39 +304,39 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     for ext in (".safetensors", ".json"):
         shutil.copy(wm_runs / "wall" / "tcwm-s0" / f"best{ext}", src_dir / f"wall{ext}")
     monkeypatch.setenv("TCWM_CHECKPOINT_DIR", str(src_dir))
-    path = planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped")
+    path = planning_models.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped")
     assert path == tmp_path / "shipped" / "wall" / "tcwm-s0" / "best.safetensors"
     assert path.is_symlink() and path.resolve() == (src_dir / "wall.safetensors").resolve()
     assert (path.parent / "best.json").resolve() == (src_dir / "wall.json").resolve()
-    assert planning.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
+    assert planning_models.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
     with pytest.raises(FileNotFoundError, match="TC-WM only"):
-        planning.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
-    monkeypatch.setattr(planning, "SEED_CHECKPOINTS", tmp_path / "seeds")
+        planning_models.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
+    monkeypatch.setattr(planning_models, "SEED_CHECKPOINTS", tmp_path / "seeds")
     with pytest.raises(FileNotFoundError, match="build-default wall --seed 1 --work-dir runs/defaults-s1 --out"):
-        planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped")
+        planning_models.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped")
     (tmp_path / "seeds").mkdir()
     for ext in (".safetensors", ".json"):
         shutil.copy(src_dir / f"wall{ext}", tmp_path / "seeds" / f"wall-s1{ext}")
     rebuilt = tmp_path / "shipped" / "wall" / "tcwm-s1" / "best.safetensors"
-    assert planning.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped") == rebuilt
+    assert planning_models.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped") == rebuilt
     assert rebuilt.resolve() == (tmp_path / "seeds" / "wall-s1.safetensors").resolve()
     with pytest.raises(FileNotFoundError, match="build-default pusht"):
-        planning.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
+        planning_models.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
 
 
 def test_a_changed_recipe_is_its_own_models_and_rows(tmp_path, monkeypatch, wm_runs):
     """`--wm-runs shipped:<recipe>` links benchmarks/checkpoints/<task>-<recipe>-s<k> and keys its rows apart."""
-    monkeypatch.setattr(planning, "SEED_CHECKPOINTS", tmp_path / "seeds")
+    monkeypatch.setattr(planning_models, "SEED_CHECKPOINTS", tmp_path / "seeds")
     with pytest.raises(FileNotFoundError, match="build-default wall --seed 0 --work-dir runs/defaults-random-s0"):
-        planning.checkpoint("shipped:random", "wall", "tcwm", 0)
+        planning_models.checkpoint("shipped:random", "wall", "tcwm", 0)
     (tmp_path / "seeds").mkdir()
     for ext in (".safetensors", ".json"):
         shutil.copy(wm_runs / "wall" / "tcwm-s0" / f"best{ext}", tmp_path / "seeds" / f"wall-random-s0{ext}")
-    path = planning.recipe_run("wall", "tcwm", 0, "random", root=tmp_path / "shipped")
+    path = planning_models.recipe_run("wall", "tcwm", 0, "random", root=tmp_path / "shipped")
     assert path == tmp_path / "shipped-random" / "wall" / "tcwm-s0" / "best.safetensors"
     assert path.resolve() == (tmp_path / "seeds" / "wall-random-s0.safetensors").resolve()
     with pytest.raises(FileNotFoundError, match="TC-WM only"):
-        planning.recipe_run("wall", "dinowm", 0, "random", root=tmp_path / "shipped")
+        planning_models.recipe_run("wall", "dinowm", 0, "random", root=tmp_path / "shipped")
     shipped = planning.parser().parse_args([*TINY, "--wm-runs", "shipped"])
     changed = planning.parser().parse_args([*TINY, "--wm-runs", "shipped:random"])
     want = planning.requested(changed, "strict", False)
