@@ -118,7 +118,7 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
     reach = {"goal_h": args.goal_h} if protocol == "dinowm" else {"horizon": args.horizon, "execute": args.execute}
     if args.alpha_proprio is not None:  # absent unless set, so the protocol's default keeps its rows
         reach["alpha_proprio"] = args.alpha_proprio
-    if getattr(args, "proprio_dims", "all") != "all":  # likewise
+    if args.proprio_dims != "all":  # likewise
         reach["proprio_dims"] = args.proprio_dims
     return {**base, "samples": args.samples, "topk": args.topk, "iterations": args.iterations, **reach}
 
