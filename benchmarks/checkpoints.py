@@ -68,9 +68,25 @@ def row_of(path: Path) -> dict[str, Any]:
 
 
 def recipe_overrides(head: dict[str, Any]) -> str:
-    """How a build's recipe differs from the shipped one: the flags after ``--seed K`` of its rebuild command
-    (``""``: the shipped recipe)."""
-    words = str(head.get("recipe", {}).get("command", "")).split()
+    """How a build's recipe differs from its task's shipped recipe today, as ``tcwm build-default`` flags
+    (``""``: the shipped recipe).
+
+    Read from the recipe the header records (episodes, steps, behaviour policy; a build that recorded
+    no policy used its task's default), so a checkpoint of a recipe that was shipped before it changed
+    is named too; headers without those fields: the flags after ``--seed K`` of the rebuild command.
+    """
+    from tcwm_gym.defaults import RECIPES, recipe_policy
+    from tcwm_gym.tasks.registry import task_spec
+
+    rec, task = head.get("recipe") or {}, head.get("task")
+    if task in RECIPES and "episodes" in rec and "steps" in rec:
+        now = RECIPES[task]
+        flags = [f"--{k} {rec[k]}" for k in ("episodes", "steps") if rec[k] != getattr(now, k)]
+        policy = rec.get("policy") or task_spec(task).default_policy
+        if policy != recipe_policy(task, now):
+            flags.append(f"--policy {policy}")
+        return " ".join(flags)
+    words = str(rec.get("command", "")).split()
     return " ".join(words[words.index("--seed") + 2:]) if "--seed" in words else ""
 
 
@@ -131,8 +147,14 @@ def main() -> None:
 
 def seed_rows(shipped: list[dict[str, Any]], folder: Path | None = None) -> list[dict[str, Any]]:
     """Rows of the seed rebuilds in ``benchmarks/checkpoints/`` beside their task's shipped (seed 0) row."""
+    import filecmp
+
+    from tcwm_gym.envs.model_source import default_checkpoint
+
     folder = folder or SEED_CHECKPOINTS
-    rebuilt = [row_of(p) for p in sorted(folder.glob("*-s*.safetensors"))]
+    rebuilt = [row_of(p) for p in sorted(folder.glob("*-s*.safetensors"))
+               if not (default_checkpoint(p.name.split("-")[0]).is_file()  # the shipped file itself: its row is there
+                       and filecmp.cmp(p, default_checkpoint(p.name.split("-")[0]), shallow=False))]
     tasks = {r["task"] for r in rebuilt}
     return sorted([r for r in shipped if r["task"] in tasks] + rebuilt,
                   key=lambda r: (r["task"], r["recipe"], r["seed"] or 0))

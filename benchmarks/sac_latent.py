@@ -56,19 +56,42 @@ def parse_steps(values: list[str], tasks: list[str]) -> dict[str, int]:
     return steps
 
 
+def world_model_of(task: str) -> str:
+    """Header digest of the checkpoint ``task``'s latent observations come from (the default one).
+
+    Raises:
+        FileNotFoundError: the task has no default checkpoint (the message names the command).
+    """
+    from tcwm_gym.envs.model_source import default_checkpoint
+    from tcwm_gym.world_model.checkpoint import header_digest, read_header
+
+    path = default_checkpoint(task)
+    if not path.is_file():
+        raise FileNotFoundError(f"no default checkpoint {path}: build it with `tcwm build-default {task}`")
+    return header_digest(read_header(path), length=12)
+
+
+def run_name(task: str, obs: str, seed: int, steps: int, world_model: str | None) -> str:
+    """Key of a kept row and name of its run folder; latent rows name their world model."""
+    return f"{task}-{obs}-s{seed}-{steps}steps" + (f"-wm{world_model}" if world_model else "")
+
+
 def run_one(task: str, obs: str, seed: int, steps: int, args: argparse.Namespace) -> dict:
     from agents.sac import SACConfig, train_sac
 
-    key = f"{task}-{obs}-s{seed}-{steps}steps"
+    obs_kw = OBS_CONFIG.get(obs, {"obs": obs})
+    # A latent row is only comparable with rows of the same world model: a rebuilt default
+    # checkpoint starts new rows instead of reusing (or resuming) the old model's.
+    wm = world_model_of(task) if obs_kw["obs"] == "latent" else None
+    key = run_name(task, obs, seed, steps, wm)
     if (row := kept_row("sac_latent", key)) is not None:
         return row
-    out = Path(args.work_dir) / task / f"{obs}-s{seed}-{steps}steps"
+    out = Path(args.work_dir) / task / key.removeprefix(f"{task}-")
     done = out / "bench.json"
     if done.exists():  # a finished run whose kept row was removed
         row = json.loads(done.read_text())
         keep_row("sac_latent", key, row)
         return row
-    obs_kw = OBS_CONFIG.get(obs, {"obs": obs})
     frame_stack = args.frame_stack if obs == "pixels" else 1
     settings = dict(env_steps=steps, episode_steps=args.episode_steps, eval_every=args.eval_every,
                     eval_episodes=args.eval_episodes, learning_starts=min(1000, steps // 5),
@@ -87,7 +110,8 @@ def run_one(task: str, obs: str, seed: int, steps: int, args: argparse.Namespace
     with QuietGuard.from_args(args).section(threads=1) as timing:
         res = train_sac(cfg)
     wall_s = res["wall_s"]  # the run's own clock, summed over resumed sessions
-    row = {"task": task, "obs": obs, "seed": seed, "env_steps": steps, "final_return": res["final_return"],
+    row = {"task": task, "obs": obs, "world_model": wm or "", "seed": seed, "env_steps": steps,
+           "final_return": res["final_return"],
            "curve": json.dumps(res["curve"]), "wall_s": wall_s, "s_per_1k_steps": wall_s / steps * 1000,
            "resumed_from": res["resumed_from"],
            **{**stamp(seed, **settings, sac="sb3-defaults"), **timing}}  # the guard's load columns (start, end) win
@@ -109,17 +133,18 @@ def plot(rows: list[dict], path: Path) -> None:
     FigureCanvasAgg(fig)
     for i, (task, steps_total) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), i + 1)
-        for j, obs in enumerate(OBS):
-            curves = [json.loads(r["curve"]) for r in rows
-                      if (r["task"], r["env_steps"], r["obs"]) == (task, steps_total, obs)]
-            if not curves:
-                continue
+        panel = [r for r in rows if (r["task"], r["env_steps"]) == (task, steps_total)]
+        lines = sorted({(r["obs"], r.get("world_model", "")) for r in panel},
+                       key=lambda k: (OBS.index(k[0]), k[1]))
+        for j, (obs, wm) in enumerate(lines):
+            curves = [json.loads(r["curve"]) for r in panel if (r["obs"], r.get("world_model", "")) == (obs, wm)]
             n = min(len(c) for c in curves)
             steps = [c["step"] for c in curves[0][:n]]
             vals = np.array([[c["return_mean"] for c in cur][:n] for cur in curves])
-            ax.plot(steps, vals.mean(0), label=obs, color=f"C{j}")
+            label = f"{obs} ({len(curves)})" + (f" wm {wm[:6]}" if wm else "")
+            ax.plot(steps, vals.mean(0), label=label, color=f"C{j}")
             ax.fill_between(steps, vals.mean(0) - vals.std(0), vals.mean(0) + vals.std(0), color=f"C{j}", alpha=0.2)
-        ax.set_title(f"{task}: SAC eval return ({len(curves)} seeds)", fontsize=10)
+        ax.set_title(f"{task}: SAC eval return (seeds per line)", fontsize=10)
         ax.set_xlabel("env steps")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -160,19 +185,22 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _write(rows: list[dict]) -> None:
-    cols = ["task", "obs", "seed", "env_steps", "final_return", "wall_s", "s_per_1k_steps", "machine", "load1",
+    rows = [{"world_model": "", **r} for r in rows]  # embedding, pixels and state rows have none
+    cols = ["task", "obs", "world_model", "seed", "env_steps", "final_return", "wall_s", "s_per_1k_steps", "machine", "load1",
             "load1_end", "loaded", "commit", "settings"]
     write_results("sac_latent", rows, "SAC: latent vs embedding vs pixels vs state (equal env steps)",
                   notes="Rows with the same task and env_steps share simulator, reward, episode length (settings), "
                         "SAC hyper-parameters and seeds; only the observation differs. Env steps are agent steps "
                         "(action repeat 2). final_return: deterministic policy on a separate eval env. wall_s: the "
                         "run's own clock (training and evaluations, summed over resumed sessions); load1 / "
-                        "load1_end: 1-min load average when it started / ended.", columns=cols)
+                        "load1_end: 1-min load average when it started / ended. world_model: header digest of "
+                        "the checkpoint a latent row observed through (rows of different world models are "
+                        "never pooled).", columns=cols)
     summ = []
-    for (task, steps, obs), sel in group_rows(rows, "task", "env_steps", "obs").items():
+    for (task, steps, obs, wm), sel in group_rows(rows, "task", "env_steps", "obs", "world_model").items():
         # Area under the learning curve: less noisy than the last evaluation alone.
         auc = [np.mean([c["return_mean"] for c in json.loads(r["curve"])]) for r in sel]
-        summ.append({"task": task, "env_steps": steps, "obs": obs, "seeds": len(sel),
+        summ.append({"task": task, "env_steps": steps, "obs": obs, "world_model": wm, "seeds": len(sel),
                      "return": mean_std((r["final_return"] for r in sel), digits=1),
                      "curve_mean_return": mean_std(auc, digits=1),
                      "wall_s_mean": float(np.mean([r["wall_s"] for r in sel])),

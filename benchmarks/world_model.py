@@ -44,10 +44,18 @@ VARIANTS: dict[str, dict] = {
 """Variants: the method, the baselines and the paper's ablations (the cpu profile's d_s is 16)."""
 
 
+GRID_POLICY = {"reacher": "expert"}
+"""Behaviour policies the grid keeps where the shipped recipe changed after its rows were measured:
+Reacher's seeds 0 and 1 were trained on the noisy SAC expert's data, so its later seeds and variants
+use the same data (the shipped Reacher recipe now collects uniform random actions)."""
+
+
 def prepare(task: str, data_dir: Path, seed: int = 0) -> tuple[Path, Path]:
     """The task's default dataset and token cache (shared with `tcwm build-default`)."""
     from tcwm_gym.defaults import prepare_default_data
 
+    if task in GRID_POLICY:  # its own folder: `tcwm build-default` collects the recipe's policy in data_dir
+        return prepare_default_data(task, data_dir / GRID_POLICY[task], seed, policy=GRID_POLICY[task])
     return prepare_default_data(task, data_dir, seed)
 
 

@@ -61,7 +61,10 @@ RECIPES: dict[str, DefaultRecipe] = {
     "pointmaze": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
     "wall": DefaultRecipe(episodes=400, max_steps=100, lr=2e-3),
     "pusht": DefaultRecipe(episodes=200, max_steps=200, lr=2e-3, steps=6000),
-    "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
+    # Uniform random actions, not the noisy SAC expert (whose return filter keeps ~1 in 10 episodes):
+    # held-out proprio R² from predicted latents 0.996 / 0.987 (h=1 / h=5) against 0.933 / 0.709, and
+    # strict-protocol CEM 36 / 50 against 17 / 50 on the same episodes (benchmarks/results/planning.md).
+    "reacher": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3, policy="random"),
     "cheetah": DefaultRecipe(episodes=80, max_steps=250, frameskip=2, lr=2e-3),
     "hopper": DefaultRecipe(episodes=160, max_steps=250, frameskip=2, lr=2e-3, steps=6000),
     "lift": DefaultRecipe(episodes=100, frameskip=2, lr=2e-3),

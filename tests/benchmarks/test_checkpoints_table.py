@@ -83,3 +83,35 @@ def test_a_changed_recipe_is_named_in_its_row(wall_checkpoint, tmp_path):
     head["recipe"] = {"command": "tcwm build-default wall --seed 2 --policy random"}
     save_checkpoint(tmp_path / "wall-random-s2.safetensors", weights, head)
     assert row_of(tmp_path / "wall-random-s2.safetensors")["recipe"] == "--policy random"
+
+
+def test_a_recorded_recipe_is_compared_with_todays_shipped_one(wall_checkpoint):
+    from benchmarks.checkpoints import recipe_overrides
+    from tcwm_gym.defaults import RECIPES
+
+    _, head = read_checkpoint(wall_checkpoint[0])
+    now = RECIPES["reacher"]
+    rec = {"episodes": now.episodes, "steps": now.steps, "command": "tcwm build-default reacher --seed 0"}
+    # built before Reacher's recipe changed to random actions: no policy recorded, the task's default (expert)
+    assert recipe_overrides({**head, "task": "reacher", "recipe": rec}) == "--policy expert"
+    assert recipe_overrides({**head, "task": "reacher", "recipe": {**rec, "policy": "random"}}) == ""
+    assert recipe_overrides({**head, "task": "reacher", "recipe": {**rec, "policy": "random", "steps": 10}}) == \
+        "--steps 10"
+
+
+def test_the_shipped_file_itself_is_not_listed_twice(wall_checkpoint, tmp_path, monkeypatch):
+    import shutil
+
+    from benchmarks.checkpoints import seed_rows
+
+    ckpt, _ = wall_checkpoint
+    monkeypatch.setenv("TCWM_CHECKPOINT_DIR", str(tmp_path / "shipped"))
+    (tmp_path / "shipped").mkdir()
+    shutil.copy(ckpt, tmp_path / "shipped" / "wall.safetensors")
+    (tmp_path / "seeds").mkdir()
+    shutil.copy(ckpt, tmp_path / "seeds" / "wall-random-s0.safetensors")  # the same bytes: the shipped build
+    weights, head = read_checkpoint(ckpt)
+    head.pop("format", None)
+    save_checkpoint(tmp_path / "seeds" / "wall-s1.safetensors", weights, {**head, "recipe": {"seed": 1}})
+    shipped = [{**row_of(ckpt), "seed": 0}]
+    assert [(r["task"], r["seed"]) for r in seed_rows(shipped, tmp_path / "seeds")] == [("wall", 0), ("wall", 1)]

@@ -60,20 +60,60 @@ def test_run_rows_record_cost_load_and_the_settings_each_observation_gets(tmp_pa
                               gradient_steps=1, checkpoint_every=10_000, pixel_size=84, frame_stack=3,
                               quiet_wait=0.0, quiet_load=1.0, encoder_backend="onnxruntime")
     (tmp_path / "runs" / "reacher").mkdir(parents=True)
-    for obs in ("latent_task", "pixels", "state"):
-        (tmp_path / "runs" / "reacher" / f"{obs}-s0-2000000steps").mkdir()
+    wm = sac_latent.world_model_of("reacher")
+    names = {o: f"{o}-s0-2000000steps" + (f"-wm{wm}" if o == "latent_task" else "")
+             for o in ("latent_task", "pixels", "state")}
+    for obs, name in names.items():
+        (tmp_path / "runs" / "reacher" / name).mkdir()
         row = sac_latent.run_one("reacher", obs, 0, 2_000_000, args)
         assert row["obs"] == obs and row["wall_s"] == 4.0 and row["s_per_1k_steps"] == 4.0 / 2000
         assert {"load1", "load1_end", "loaded"} <= set(row) and "gradient_steps=1" in row["settings"]
-    task, pix, state = (seen[f"{o}-s0-2000000steps"] for o in ("latent_task", "pixels", "state"))
+        assert row["world_model"] == (wm if obs == "latent_task" else "")
+    task, pix, state = (seen[names[o]] for o in ("latent_task", "pixels", "state"))
     assert (task.obs, task.latent) == ("latent", "task")
     assert (pix.frame_stack, pix.pixel_size, state.frame_stack) == (3, 84, 1)
     assert pix.buffer_size == 1_000_000 and pix.checkpoint_every == 10_000 and pix.gradient_steps == 1
     # the encoder backend reaches the latent runs and is recorded only where an encoder runs
     assert task.encoder_backend == "onnxruntime"
-    rows = {o: json.loads((tmp_path / "sac_latent_runs" / f"reacher-{o}-s0-2000000steps.json").read_text())
+    rows = {o: json.loads((tmp_path / "sac_latent_runs" / f"reacher-{names[o]}.json").read_text())
             for o in ("latent_task", "state")}
     assert "encoder_backend=onnxruntime" in rows["latent_task"]["settings"]
     assert "encoder_backend" not in rows["state"]["settings"]
     assert "frame_stack=3" in json.loads((tmp_path / "sac_latent_runs" / "reacher-pixels-s0-2000000steps.json")
                                          .read_text())["settings"]
+
+
+def test_latent_rows_of_different_world_models_are_never_pooled(tmp_path, monkeypatch):
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    monkeypatch.setattr(sac_latent, "RESULTS", tmp_path)
+    rows = [{**_row("latent", 0, 100, 10.0), "world_model": "aaa"}, {**_row("latent", 1, 100, 30.0), "world_model": "aaa"},
+            {**_row("latent", 0, 100, 70.0), "world_model": "bbb"}, _row("state", 0, 100, 50.0)]
+    sac_latent._write(rows)
+    summ = list(csv.DictReader((tmp_path / "sac_latent_summary.csv").open()))
+    got = {(r["obs"], r["world_model"]): (r["seeds"], r["return"]) for r in summ}
+    assert got == {("latent", "aaa"): ("2", "20.0 ± 14.1 (n=2)"), ("latent", "bbb"): ("1", "70.0 ± nan (n=1)"),
+                   ("state", ""): ("1", "50.0 ± nan (n=1)")}
+
+
+def test_a_latent_row_names_its_world_model_and_refuses_a_missing_checkpoint(tmp_path, monkeypatch):
+    import pytest
+
+    from tcwm_gym.world_model.checkpoint import header_digest, read_header
+
+    shipped = sac_latent.world_model_of("reacher")
+    assert len(shipped) == 12
+    assert sac_latent.run_name("reacher", "latent", 2, 100, shipped) == f"reacher-latent-s2-100steps-wm{shipped}"
+    assert sac_latent.run_name("reacher", "state", 2, 100, None) == "reacher-state-s2-100steps"
+    monkeypatch.setenv("TCWM_CHECKPOINT_DIR", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="tcwm build-default cheetah"):
+        sac_latent.world_model_of("cheetah")
+    # another build in the checkpoint folder (here: the Cheetah asset under Reacher's name) is another world model
+    import shutil
+
+    from tcwm_gym.envs.model_source import default_checkpoint
+
+    monkeypatch.delenv("TCWM_CHECKPOINT_DIR")
+    shutil.copy(default_checkpoint("cheetah"), tmp_path / "reacher.safetensors")
+    monkeypatch.setenv("TCWM_CHECKPOINT_DIR", str(tmp_path))
+    other = sac_latent.world_model_of("reacher")
+    assert other != shipped and other == header_digest(read_header(tmp_path / "reacher.safetensors"), length=12)

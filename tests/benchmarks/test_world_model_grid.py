@@ -25,3 +25,16 @@ def test_a_task_with_every_row_kept_has_nothing_pending(results):
     for seed in (0, 1):
         common.keep_row("world_model", world_model.row_key("reacher", "tcwm", seed, 3000), {"task": "reacher"})
     assert world_model.pending("reacher", ["tcwm"], [0, 1], 3000) == []
+
+
+def test_the_grid_keeps_reachers_expert_data_apart_from_the_shipped_recipes(tmp_path, monkeypatch):
+    import tcwm_gym.defaults
+
+    calls = []
+    monkeypatch.setattr(tcwm_gym.defaults, "prepare_default_data",
+                        lambda task, work_dir, seed=0, **over: calls.append((task, work_dir, over)) or (None, None))
+    world_model.prepare("reacher", tmp_path)
+    world_model.prepare("wall", tmp_path)
+    assert calls == [("reacher", tmp_path / "expert", {"policy": "expert"}), ("wall", tmp_path, {})]
+    # the shipped recipe itself changed: `tcwm build-default reacher` collects random actions
+    assert tcwm_gym.defaults.RECIPES["reacher"].policy == "random" != world_model.GRID_POLICY["reacher"]
