@@ -9,7 +9,9 @@ Every row is one SAC run with the same simulator, reward, number of environment 
 seed and SAC hyper-parameters (1 gradient step per env step, replay = the run's env steps up
 to 1e6); only the observation differs: ``latent`` (pooled TC-WM latent), ``latent_task``
 (its task part, ``--latent task``), ``embedding``, ``pixels`` (``--frame-stack`` frames of
-``--pixel-size`` px, channel-first) and ``state``. Finished runs are reused when re-run, and
+``--pixel-size`` px, channel-first) and ``state``. Latent rows observe the task's default
+checkpoint and carry its header digest (``world_model``, also in their key and run folder), so
+rows of a rebuilt checkpoint are new rows, never pooled with the old one's. Finished runs are reused when re-run, and
 an interrupted run continues from its last checkpoint (``agents.sac``, every
 ``--checkpoint-every`` env steps). Each row records its cost (``wall_s``, summed over resumed
 sessions, and ``s_per_1k_steps``) and the load average at its start and end (after the
