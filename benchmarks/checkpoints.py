@@ -152,9 +152,12 @@ def seed_rows(shipped: list[dict[str, Any]], folder: Path | None = None) -> list
     from tcwm_gym.envs.model_source import default_checkpoint
 
     folder = folder or SEED_CHECKPOINTS
-    rebuilt = [row_of(p) for p in sorted(folder.glob("*-s*.safetensors"))
-               if not (default_checkpoint(p.name.split("-")[0]).is_file()  # the shipped file itself: its row is there
-                       and filecmp.cmp(p, default_checkpoint(p.name.split("-")[0]), shallow=False))]
+    def is_shipped(path: Path, task: str) -> bool:  # the shipped file itself: its row is already there
+        shipped_file = default_checkpoint(task)
+        return shipped_file.is_file() and filecmp.cmp(path, shipped_file, shallow=False)
+
+    rows = [(p, row_of(p)) for p in sorted(folder.glob("*-s*.safetensors"))]
+    rebuilt = [r for p, r in rows if not is_shipped(p, r["task"])]
     tasks = {r["task"] for r in rebuilt}
     return sorted([r for r in shipped if r["task"] in tasks] + rebuilt,
                   key=lambda r: (r["task"], r["recipe"], r["seed"] or 0))
