@@ -131,6 +131,8 @@ def test_summary_carries_a_wilson_interval(tmp_path, wall_checkpoint):
     assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
     assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 0) == (0.0, 1.0)
+    # exact at the ends for every n (the float formula gives 0.9999999999999999 at 100 / 100)
+    assert all(wilson_interval(n, n)[1] == 1.0 and wilson_interval(0, n)[0] == 0.0 for n in range(1, 301))
     with pytest.raises(ValueError, match="0..n"):
         wilson_interval(3, 2)
     cfg = PlanEvalConfig(checkpoint=str(wall_checkpoint[0]), planner="random", episodes=3, max_steps=4,
