@@ -186,6 +186,11 @@ def main(argv: list[str] | None = None) -> None:
                 _write(kept_rows("sac_latent", order=_order))  # every kept row, current after each run
 
 
+def _span(values: list[float]) -> str:
+    """``"low–high"`` over the seeds, one decimal."""
+    return f"{min(values):.1f}–{max(values):.1f}"
+
+
 def _write(rows: list[dict]) -> None:
     rows = [{"world_model": "", **r} for r in rows]  # embedding, pixels and state rows have none
     cols = ["task", "obs", "world_model", "seed", "env_steps", "final_return", "wall_s", "s_per_1k_steps", "machine", "load1",
@@ -202,14 +207,17 @@ def _write(rows: list[dict]) -> None:
     for (task, steps, obs, wm), sel in group_rows(rows, "task", "env_steps", "obs", "world_model").items():
         # Area under the learning curve: less noisy than the last evaluation alone.
         auc = [np.mean([c["return_mean"] for c in json.loads(r["curve"])]) for r in sel]
+        final = [r["final_return"] for r in sel]
+        # The seed ranges are what a "better" needs: two observations differ only where they do not overlap.
         summ.append({"task": task, "env_steps": steps, "obs": obs, "world_model": wm, "seeds": len(sel),
-                     "return": mean_std((r["final_return"] for r in sel), digits=1),
-                     "curve_mean_return": mean_std(auc, digits=1),
+                     "return": mean_std(final, digits=1), "return_range": _span(final),
+                     "curve_mean_return": mean_std(auc, digits=1), "curve_mean_range": _span(auc),
                      "wall_s_mean": float(np.mean([r["wall_s"] for r in sel])),
                      "s_per_1k_steps_mean": float(np.mean([r["wall_s"] for r in sel])) / steps * 1000})
     write_results("sac_latent_summary", summ, "SAC final return, mean ± std over seeds",
                   notes="return: the last evaluation; curve_mean_return: the mean over all evaluations of the run "
-                        "(area under the learning curve), then mean ± std over seeds.")
+                        "(area under the learning curve), then mean ± std over seeds; *_range: lowest–highest "
+                        "seed.")
     plot(rows, RESULTS / "sac_latent.png")
 
 

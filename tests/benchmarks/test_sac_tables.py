@@ -26,6 +26,8 @@ def test_summary_groups_by_task_budget_and_observation(tmp_path, monkeypatch):
     assert got == {("100", "latent"): ("2", "20.0 ± 14.1 (n=2)", "15.0 ± 10.6 (n=2)"),
                    ("100", "state"): ("1", "50.0 ± nan (n=1)", "37.5 ± nan (n=1)"),
                    ("200", "latent"): ("1", "99.0 ± nan (n=1)", "74.2 ± nan (n=1)")}
+    ranges = {(r["env_steps"], r["obs"]): (r["return_range"], r["curve_mean_range"]) for r in summ}
+    assert ranges[("100", "latent")] == ("10.0–30.0", "7.5–22.5") and ranges[("200", "latent")] == ("99.0–99.0", "74.2–74.2")
     assert (tmp_path / "sac_latent.png").stat().st_size > 0
 
 
