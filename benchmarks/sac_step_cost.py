@@ -27,10 +27,8 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import QuietGuard, add_quiet_args, stamp, write_results
-
-BUDGET = {"reacher": 100_000, "cheetah": 50_000}
-"""The SAC issue's env steps per run (``benchmarks.sac_latent``'s DEFAULT_STEPS)."""
-OBS = ["latent", "latent_task", "embedding", "pixels", "state"]
+from benchmarks.sac_latent import DEFAULT_STEPS as BUDGET  # the SAC issue's env steps per run
+from benchmarks.sac_latent import OBS, OBS_CONFIG
 
 
 def build(task: str, obs: str, batch_size: int, fill: int, seed: int, encoder_backend: str) -> tuple[Any, float]:
@@ -40,8 +38,8 @@ def build(task: str, obs: str, batch_size: int, fill: int, seed: int, encoder_ba
 
     from agents.sac import SACConfig, make_env
 
-    latent = "task" if obs == "latent_task" else "pooled"
-    cfg = SACConfig(task=task, obs="latent" if obs == "latent_task" else obs, latent=latent, seed=seed,
+    obs_kw = OBS_CONFIG.get(obs, {"obs": obs})  # latent_task: the latent env emitting z^s
+    cfg = SACConfig(task=task, **obs_kw, seed=seed,
                     pixel_size=84, frame_stack=3 if obs == "pixels" else 1, encoder_backend=encoder_backend,
                     max_episode_steps=250)
     env = make_env(cfg)
