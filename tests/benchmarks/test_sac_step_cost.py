@@ -17,11 +17,17 @@ def test_cost_row_projects_the_issue_budget():
     assert math.isnan(sac_step_cost.cost_row("wall", "state", (4,), 0.1, 0.1)["projected_h"])
 
 
-def test_rows_for_state_and_stacked_pixels_on_the_real_env(capsys):
-    rows = sac_step_cost.main(["--tasks", "reacher", "--obs", "state", "pixels", "--fill", "12", "--batch-size", "4",
+def test_rows_for_state_z_s_and_stacked_pixels_on_the_real_env(capsys):
+    rows = sac_step_cost.main(["--tasks", "reacher", "--obs", "state", "latent_task", "pixels", "--fill", "12",
+                               "--batch-size", "4",
                                "--updates", "2", "--rounds", "2", "--quiet-wait", "0", "--no-write"])
     got = {r["obs"]: r for r in rows}
     assert got["pixels"]["obs_shape"] == "9x84x84" and got["state"]["obs_shape"] != "9x84x84"
+    from tcwm_gym.envs.model_source import default_checkpoint
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    z_s = len(read_header(default_checkpoint("reacher"))["task_dims"])  # the shipped checkpoint's z^s block
+    assert got["latent_task"]["obs_shape"] == str(z_s) and z_s < 64
     assert all(r["update_ms_per_step"] > 0 and r["env_ms_per_step"] > 0 for r in rows)
     assert all(r["budget_steps"] == 100_000 and {"load1", "load1_end", "commit"} <= set(r) for r in rows)
     assert "h per run" in capsys.readouterr().out
