@@ -107,6 +107,11 @@ class SACConfig:
     """Continue from the run folder's last checkpoint if there is one."""
 
 
+def policy_for(obs: str) -> str:
+    """SB3 policy of an observation kind: ``CnnPolicy`` on pixels, ``MlpPolicy`` on vectors."""
+    return "CnnPolicy" if obs == "pixels" else "MlpPolicy"
+
+
 def make_env(cfg: SACConfig, seed_offset: int = 0) -> gym.Env:
     """The env the agent sees for ``cfg.obs`` (same simulator and reward for all)."""
     import tcwm_gym  # noqa: F401  (registers the ids)
@@ -235,8 +240,7 @@ def train_sac(cfg: SACConfig) -> dict[str, Any]:
         if loaded is None:
             env.reset(seed=cfg.seed)
             env.action_space.seed(cfg.seed)
-            policy = "CnnPolicy" if cfg.obs == "pixels" else "MlpPolicy"
-            model = SAC(policy, env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+            model = SAC(policy_for(cfg.obs), env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                         learning_starts=cfg.learning_starts, batch_size=cfg.batch_size,
                         gradient_steps=cfg.gradient_steps, seed=cfg.seed, verbose=0, device="auto",
                         tensorboard_log=tb_dir)

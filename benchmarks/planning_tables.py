@@ -156,7 +156,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         p = r["success_pooled"]
         label = None if j in labelled else f"{r['planner']} / {r['method']}"
         labelled.add(j)
-        axes[0].bar(i + j * width, p, width, yerr=[[max(0.0, p - r["ci95_low"])], [max(0.0, r["ci95_high"] - p)]], color=f"C{j}",
+        axes[0].bar(i + j * width, p, width, yerr=[[p - r["ci95_low"]], [r["ci95_high"] - p]], color=f"C{j}",
                     capsize=3, label=label)
         times = [float(x["time_per_plan_s"]) for x in rows if (x["task"], x["protocol"], x["budget"], x["planner"],
                                                                x["method"]) == (*groups[i], *series[j])]

@@ -36,7 +36,7 @@ def build(task: str, obs: str, batch_size: int, fill: int, seed: int, encoder_ba
     transitions, and the seconds per env step the fill took (random actions, no updates)."""
     from stable_baselines3 import SAC
 
-    from agents.sac import SACConfig, make_env
+    from agents.sac import SACConfig, make_env, policy_for
 
     obs_kw = OBS_CONFIG.get(obs, {"obs": obs})  # latent_task: the latent env emitting z^s
     cfg = SACConfig(task=task, **obs_kw, seed=seed,
@@ -44,7 +44,7 @@ def build(task: str, obs: str, batch_size: int, fill: int, seed: int, encoder_ba
                     max_episode_steps=250)
     env = make_env(cfg)
     env.reset(seed=seed)
-    model = SAC("CnnPolicy" if obs == "pixels" else "MlpPolicy", env, buffer_size=fill, learning_starts=fill,
+    model = SAC(policy_for(cfg.obs), env, buffer_size=fill, learning_starts=fill,
                 batch_size=batch_size, seed=seed, verbose=0, device="cpu")
     t0 = time.perf_counter()
     model.learn(total_timesteps=fill)  # learning_starts = fill: collection only, and SB3's logger is set up
