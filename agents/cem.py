@@ -309,6 +309,11 @@ class CEMAgent:
         return self._receding(lambda init: self.plan(z_now, z_goal, a_hist=a_hist, goal_proprio=goal_proprio,
                                                      init_mean=init, stop=stop))
 
+    def act_cost(self, cost: CostFn, stop: StopFn | None = None) -> np.ndarray:
+        """:meth:`act` with a caller's cost in place of the latent goal cost (same warm start, budget and
+        executed steps), e.g. the waypoint graph's cost-to-go; ``(execute, fs * A)``."""
+        return self._receding(lambda init: self.optimize(cost, init_mean=init, stop=stop))
+
     def env_actions(self, z_now: Tensor, z_goal: Tensor, goal_proprio: Any = None, a_hist: Any = None,
                     stop: StopFn | None = None) -> np.ndarray:
         """:meth:`act` split into env steps: ``(execute * frameskip, action_dim)``."""

@@ -134,6 +134,10 @@ class PlanEvalConfig:
     """waypoint: model steps between graph nodes along a training episode."""
     wp_max_nodes: int = 8000
     """waypoint: graph nodes at most."""
+    wp_cost: Literal["subgoal", "graph"] = "subgoal"
+    """waypoint: CEM aims at a subgoal `wp_lookahead` hops along the path, or minimises the graph's cost-to-go."""
+    wp_snap: float = 1.0
+    """waypoint, graph cost: weight of a state's squared latent distance to its matched node (median-hop units)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -199,7 +203,8 @@ def _waypoint_agent(cfg: PlanEvalConfig, wm: Any, cem: Any) -> Any:
     # A hop is one model step of recorded motion (stride 1), so a subgoal a little short of the
     # horizon is one CEM can reach and settle on.
     lookahead = cfg.wp_lookahead or max(1, round(0.8 * cem.config.horizon))
-    wcfg = WaypointConfig(stride=cfg.wp_stride, max_nodes=cfg.wp_max_nodes, lookahead=lookahead)
+    wcfg = WaypointConfig(stride=cfg.wp_stride, max_nodes=cfg.wp_max_nodes, lookahead=lookahead, cost=cfg.wp_cost,
+                          snap=cfg.wp_snap)
     graph = LatentGraph.from_dataset(wm, train["dataset"], train.get("train_episodes") or None, wcfg,
                                      cache=train.get("cache"))
     return WaypointAgent(cem, graph)
@@ -312,7 +317,8 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     if cfg.planner == "waypoint":
         g = agent.graph
         summary["waypoint"] = {"lookahead": g.config.lookahead, "stride": g.config.stride, "nodes": len(g.episode),
-                               "edges": g.num_edges, "radius": g.radius}
+                               "edges": g.num_edges, "radius": g.radius, "cost": g.config.cost,
+                               "snap": g.config.snap, "hop_mse": g.hop_mse}
     with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
         # Rows resumed from an older log may lack newer columns: the union, in first-seen order.
         w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")

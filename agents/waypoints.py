@@ -15,28 +15,34 @@ only what a user has, the world model and its training data, never the simulator
 2. **Path.** At each replanning the current latent and the goal latent are matched to
    their nearest nodes and the shortest path between them is found (Dijkstra from the
    goal node, cached per goal).
-3. **Subgoal.** CEM's goal is the node ``lookahead`` hops along that path (about what
-   the CEM horizon can reach); once the goal node is within ``lookahead`` hops, the goal
-   itself. The cost, horizon, sampling and MPC loop are CEM's own
+3. **Subgoal** (``cost="subgoal"``). CEM's goal is the node ``lookahead`` hops along that
+   path (about what the CEM horizon can reach); once the goal node is within ``lookahead``
+   hops, the goal itself. The cost, horizon, sampling and MPC loop are CEM's own
    (:class:`~agents.cem.CEMAgent`), so everything CEM reports still holds.
-
-A short cut across a wall needs two nodes on its two sides among each other's ``knn``
-nearest and within the radius, i.e. a latent that cannot tell the two sides apart.
-``benchmarks.waypoint_graph`` checks the shipped Wall graph against the recorded positions:
-no edge joins the rooms away from the door, and there the ``knn`` limit binds before the
-radius does. The graph costs one encoding pass over the nodes (cached tokens, no images)
-and ``O(M * knn)`` memory.
+3'. **Cost-to-go** (``cost="graph"``). A subgoal a fixed number of hops ahead paces the agent
+   at the data policy's speed (a hop is one model step of *recorded* motion; on PointMaze's
+   slow random data a few hundredths of the maze). Instead CEM minimises the graph's
+   cost-to-go at its last predicted latent ``z``, in hops: ``z`` is matched to its ``knn``
+   nearest nodes (the goal latent counts as a node 0 hops from the goal) and costs
+   ``min_j [hops(j -> goal) + 1 + snap * mse(z, n_j) / h]`` over them, where ``h`` is the
+   median latent MSE between consecutive nodes (a node cut off from the goal counts one hop
+   more than the farthest connected node). Only the *nearest* nodes count because latent
+   distances saturate between far-apart frames: a plan pressed against a wall matches the
+   nodes on its own side, which the graph charges the long way round, so the cheapest plan
+   is the one that goes farthest along the shortest path within the horizon.
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, Literal
 
 import numpy as np
 import torch
 from torch import Tensor
+
+from agents.common import as_history, as_single, split_frameskip
 
 __all__ = ["WaypointConfig", "LatentGraph", "WaypointAgent"]
 
@@ -56,7 +62,11 @@ class WaypointConfig:
     radius_quantile: float = 0.5
     """Cross-episode edges need a distance at most this quantile of consecutive-node distances."""
     lookahead: int = 4
-    """Path hops between the current node and the subgoal."""
+    """Path hops between the current node and the subgoal (``cost="subgoal"``)."""
+    cost: Literal["subgoal", "graph"] = "subgoal"
+    """subgoal: CEM aims at the node ``lookahead`` hops along the path; graph: CEM minimises the graph's cost-to-go."""
+    snap: float = 1.0
+    """graph: weight of a state's squared latent distance to its matched node, in median-hop units."""
 
     def __post_init__(self) -> None:
         for name in ("stride", "max_nodes", "knn", "lookahead"):
@@ -64,6 +74,10 @@ class WaypointConfig:
                 raise ValueError(f"WaypointConfig.{name}={getattr(self, name)} must be >= 1")
         if not 0.0 < self.radius_quantile <= 1.0:
             raise ValueError(f"WaypointConfig.radius_quantile={self.radius_quantile} must be in (0, 1]")
+        if self.cost not in ("subgoal", "graph"):
+            raise ValueError(f"WaypointConfig.cost={self.cost!r} must be 'subgoal' or 'graph'")
+        if not self.snap > 0:
+            raise ValueError(f"WaypointConfig.snap={self.snap} must be > 0")
 
 
 def _flat(z: Tensor) -> Tensor:
@@ -99,6 +113,8 @@ class LatentGraph:
         src_t = np.flatnonzero(same)
         d_t = (self._flat[src_t + 1] - self._flat[src_t]).pow(2).mean(1).numpy()
         self.radius = float(np.quantile(d_t, config.radius_quantile)) if len(d_t) else 0.0
+        # One hop's typical latent MSE: the unit of the cost-to-go's snap term (never 0: repeated frames).
+        self.hop_mse = max(float(np.median(d_t)), 1e-12) if len(d_t) else 1.0
         src_k, dst_k = self._matches()
         rows = np.concatenate([src_t, src_k])
         cols = np.concatenate([src_t + 1, dst_k])
@@ -167,18 +183,42 @@ class LatentGraph:
 
     def path(self, start: int, goal: int) -> list[int]:
         """Node indices from ``start`` to ``goal`` (``[start]`` alone when they are not connected)."""
-        from scipy.sparse.csgraph import dijkstra
-
-        if goal not in self._tree:
-            self._tree[goal] = dijkstra(self.adjacency, directed=False, indices=goal, return_predecessors=True,
-                                        unweighted=True)
-        dist, pred = self._tree[goal]
+        dist, pred = self._from_goal(goal)
         if not np.isfinite(dist[start]):
             return [start]
         out = [start]
         while out[-1] != goal:
             out.append(int(pred[out[-1]]))
         return out
+
+    def _from_goal(self, goal: int) -> tuple[np.ndarray, np.ndarray]:
+        """Hops from every node to ``goal`` and the predecessors toward it (Dijkstra, cached per goal)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        if goal not in self._tree:
+            self._tree[goal] = dijkstra(self.adjacency, directed=False, indices=goal, return_predecessors=True,
+                                        unweighted=True)
+        return self._tree[goal]
+
+    def hops_to(self, z: Tensor, z_goal: Tensor) -> float:
+        """Graph hops from the node nearest ``z`` to the node nearest ``z_goal`` (inf when not connected)."""
+        return float(self._from_goal(self.nearest(z_goal))[0][self.nearest(z)])
+
+    def cost_to_go(self, z_goal: Tensor) -> Callable[[Tensor], Tensor]:
+        """The graph's cost-to-go toward ``z_goal`` (module docstring, 3'): latents ``(S, N, d)`` -> ``(S,)``."""
+        dist = self._from_goal(self.nearest(z_goal))[0]
+        far = float(dist[np.isfinite(dist)].max()) + 1.0
+        offset = torch.as_tensor(np.concatenate([[-1.0], np.where(np.isfinite(dist), dist, far)]) + 1.0,
+                                 dtype=torch.float32)  # the goal latent first, at 0
+        nodes = torch.cat([_flat(z_goal.cpu()), self._flat])
+        scale = self.config.snap / (self.hop_mse * self._flat.shape[1])  # squared distance -> MSE -> hop units
+        k = min(self.config.knn, len(nodes))
+
+        def cost(z: Tensor) -> Tensor:
+            d2, idx = torch.cdist(_flat(z.detach().cpu()), nodes).pow(2).topk(k, dim=1, largest=False)
+            return (offset[idx] + scale * d2).min(1).values.to(z.device)
+
+        return cost
 
     def subgoal(self, z_now: Tensor, z_goal: Tensor) -> tuple[Tensor, dict[str, Any]]:
         """The latent CEM should aim at next, and how it was chosen."""
@@ -200,6 +240,8 @@ class WaypointAgent:
     """
 
     def __init__(self, cem: Any, graph: LatentGraph) -> None:
+        if graph.config.cost == "graph" and cem.config.alpha_proprio > 0:
+            raise ValueError("the graph cost-to-go has no proprio term; set --alpha-proprio 0 or --wp-cost subgoal")
         self.cem, self.graph = cem, graph
         self.last_subgoal: dict[str, Any] = {}
 
@@ -216,8 +258,29 @@ class WaypointAgent:
                     stop: Any = None) -> np.ndarray:
         """One receding-horizon plan toward the current subgoal, split into env steps."""
         z_cur = z_now[-1:] if z_now.ndim == 3 and z_now.shape[0] > 1 else z_now
+        if self.graph.config.cost == "graph":
+            self.last_subgoal = {"hops": self.graph.hops_to(z_cur, z_goal), "waypoint": None}
+            cost = self._graph_cost(z_now, z_goal, a_hist)
+            return split_frameskip(self.cem.act_cost(cost, stop=stop), self.cem.wm.frameskip)
         target, info = self.graph.subgoal(z_cur, z_goal)
         if info["waypoint"] is not None and self.graph.proprio is not None:
             goal_proprio = self.graph.proprio[info["waypoint"]]  # the recorded proprio of the waypoint frame
         self.last_subgoal = info
         return self.cem.env_actions(z_now, target, goal_proprio=goal_proprio, a_hist=a_hist, stop=stop)
+
+    def _graph_cost(self, z_now: Tensor, z_goal: Tensor, a_hist: Any) -> Callable[[Tensor], Tensor]:
+        """Raw actions ``(S, K, fs * A)`` -> the cost-to-go of each rollout's last latent."""
+        wm = self.cem.wm
+        rollout = self.cem.rollout or wm.rollout
+        zh = as_history(z_now, wm.device)
+        ah = None if a_hist is None else torch.as_tensor(np.asarray(a_hist, np.float32), device=wm.device).reshape(
+            1, zh.shape[1] - 1, -1)
+        to_go = self.graph.cost_to_go(as_single(z_goal, wm.device))
+
+        def cost(actions: Tensor) -> Tensor:
+            n = actions.shape[0]
+            out = rollout(zh.expand(n, *zh.shape[1:]), actions, a_hist=None if ah is None else ah.expand(n, *ah.shape[1:]),
+                          return_proprio=False)
+            return to_go(out[:, -1])
+
+        return cost

@@ -142,8 +142,18 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
         if planner == "waypoint":
             wp = summary["waypoint"]
             own.update(wp_lookahead=wp["lookahead"], wp_stride=wp["stride"], wp_nodes=wp["nodes"])
+            if wp.get("cost", "subgoal") != "subgoal":  # the cost-to-go has no lookahead
+                own.update(wp_cost=wp["cost"], wp_snap=wp["snap"])
+                del own["wp_lookahead"]
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
     return own
+
+
+def wp_name(args: argparse.Namespace) -> str:
+    """A waypoint row's planner name: its lookahead (``waypoint-la8``) or its cost-to-go (``waypoint-ctg``)."""
+    if args.wp_cost == "graph":
+        return "waypoint-ctg" + ("" if args.wp_snap == 1.0 else f"-snap{args.wp_snap:g}")
+    return f"waypoint-la{args.wp_lookahead}"
 
 
 def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args: argparse.Namespace) -> dict:
@@ -157,7 +167,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     # The baselines plan through no model; they borrow the TC-WM run's checkpoint for the env's latents.
     ckpt = checkpoint(args.wm_runs, task, "tcwm" if method in BASELINES.values() else method, seed)
     ident = model_identity(ckpt)
-    name = f"waypoint-la{args.wp_lookahead}" if planner == "waypoint" else planner  # lookahead is not in `want`
+    name = wp_name(args) if planner == "waypoint" else planner  # lookahead and cost are not in `want`
     key = row_key(task, protocol, name, method, seed, sid)
     if not args.rerun and (row := kept_row("planning", key)) is not None and row.get("wm_id") == ident["wm_id"]:
         return row
@@ -178,7 +188,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          goal_h=want.get("goal_h", GOAL_H), alpha_proprio=want.get("alpha_proprio"),
                          proprio_dims=want.get("proprio_dims", "all"),
                          agent_seed=seed, ldp=None if ldp_dir is None else str(ldp_dir),
-                         wp_lookahead=args.wp_lookahead,
+                         wp_lookahead=args.wp_lookahead, wp_cost=args.wp_cost, wp_snap=args.wp_snap,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          episode_log=str(episode_rows(key, partial=True)),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
@@ -190,7 +200,9 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     if ldp is not None and "data" in want["ldp"]:  # `<file>:<episodes>` of --ldp-data, beside demos=
         used["data"] = want["ldp"]["data"]
     low, high = s["success_ci95"]
-    row = {"task": task, "protocol": protocol, "planner": planner, "method": method, "wm_seed": seed,
+    # A cost-to-go row is its own planner in the tables (a lookahead row keeps `waypoint`, as before).
+    row = {"task": task, "protocol": protocol, "planner": name if name.startswith("waypoint-ctg") else planner,
+           "method": method, "wm_seed": seed,
            "agent_seed": s["agent_seed"], "settings_id": sid, "budget": budget_label(want),
            "perturb": s.get("perturb", "none"),  # as run_plan_eval applied it
            "episodes": s["episodes"], "successes": s["successes"], "success_rate": s["success_rate"],
@@ -318,6 +330,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--waypoint", action="store_true",
                    help="also CEM toward waypoints among the training data's latents (agents/waypoints.py)")
     p.add_argument("--wp-lookahead", type=int, default=8, help="waypoint: path hops to the subgoal")
+    p.add_argument("--wp-cost", choices=["subgoal", "graph"], default="subgoal",
+                   help="waypoint: CEM toward a subgoal on the path, or CEM on the graph's cost-to-go "
+                        "(rows `waypoint-ctg`)")
+    p.add_argument("--wp-snap", type=float, default=1.0,
+                   help="waypoint, graph cost: weight of the squared latent distance to the matched nodes")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",

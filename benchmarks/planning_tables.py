@@ -34,7 +34,7 @@ ANCHORS: dict[str, tuple[float, str, str, str]] = {
     "square": (0.46, "ldp-nogoal", "strict", "LDP paper, Square (robomimic PH demos, no goal image)"),
 }
 """task -> (published success, planner row it belongs to, protocol it matches, its setup); DESIGN.md §6."""
-PLANNERS = ["cem", "waypoint", "ldp", "ldp-nogoal", "nn", "nn-demo", "nn-actions", "nn-probe", "nn-probe-rel",
+PLANNERS = ["cem", "waypoint", "waypoint-ctg", "ldp", "ldp-nogoal", "nn", "nn-demo", "nn-actions", "nn-probe", "nn-probe-rel",
             "nn-replay", "nn-demo-replay", "nn-actions-replay", "nn-probe-replay", "nn-probe-rel-replay",
             "nn-replay-open", "nn-demo-replay-open", "nn-actions-replay-open", "nn-probe-replay-open",
             "nn-probe-rel-replay-open", "oracle", "random"]

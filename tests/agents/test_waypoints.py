@@ -84,11 +84,45 @@ def test_agent_hands_cem_the_waypoint_latent_and_its_recorded_proprio():
     assert torch.equal(target, goal) and np.allclose(prop, 1.0)  # the real goal keeps its own proprio
 
 
+def test_cost_to_go_counts_hops_along_the_graph_not_the_straight_line():
+    graph, pts = _corner_graph()
+    assert graph.hop_mse == pytest.approx(0.5)  # one step of (1, 0) in a 2-dim latent
+    z = lambda *xy: torch.tensor([[list(p)] for p in xy], dtype=torch.float32)  # noqa: E731
+    cost = graph.cost_to_go(torch.tensor([[9.0, 9.0]]))
+    # On the graph: the hops from the matched node to the goal node, plus one; at the goal: 0.
+    # (Episode 0's (8, 0) is a same-place match of episode 1's (9, 0): 10 hops from (9, 9).)
+    on_path = cost(z(*pts[:9]))
+    assert torch.allclose(on_path, torch.tensor([19.0 - x for x in range(9)]))
+    assert cost(z((9.0, 9.0))).item() == pytest.approx(0.0)
+    # Here the snap term is the squared distance itself (scale 1 / (0.5 * 2)). One step short of the goal:
+    # the goal latent itself, 0 + 1, is cheaper than the node there, 1 hop + 1.
+    assert cost(z((9.0, 8.0))).item() == pytest.approx(1.0)
+    # Half a step off the L beside (4, 0): its nodes' hops plus the squared offset.
+    assert cost(z((4.0, 0.5))).item() == pytest.approx(15.0 + 0.25)
+    # Straight-line closer to the goal than (4, 0), but its nearest nodes lie on the corridor cut off from
+    # the goal: charged one hop more than the farthest connected node (18 + 1, + 1) plus the squared distance.
+    inside = cost(z((4.5, 3.5))).item()
+    assert inside == pytest.approx(20.0 + 0.5) and inside > on_path[4].item()
+
+
+def test_graph_cost_agent_refuses_a_proprio_term():
+    graph, _ = _corner_graph()
+    graph.config = WaypointConfig(cost="graph", knn=3)
+    cem = _RecordingCEM()
+    cem.config = type("C", (), {"alpha_proprio": 1.0})
+    with pytest.raises(ValueError, match="alpha-proprio 0"):
+        WaypointAgent(cem, graph)
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="lookahead"):
         WaypointConfig(lookahead=0)
     with pytest.raises(ValueError, match="radius_quantile"):
         WaypointConfig(radius_quantile=0.0)
+    with pytest.raises(ValueError, match="cost"):
+        WaypointConfig(cost="straight")
+    with pytest.raises(ValueError, match="snap"):
+        WaypointConfig(snap=0.0)
     with pytest.raises(ValueError, match="latents must be"):
         LatentGraph(torch.zeros(3, 4), np.zeros(3))
 
@@ -128,3 +162,8 @@ def test_plan_eval_runs_the_waypoint_planner(tmp_path, wall_checkpoint):
     s = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "wp_lookahead": None, "horizon": 5, "episodes": 1,
                                         "out": str(tmp_path / "wp5")}), progress=False)
     assert s["waypoint"]["lookahead"] == 4
+    # The cost-to-go variant plans through the same CEM (its budget, warm start and executed steps).
+    s = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "wp_cost": "graph", "wp_snap": 2.0, "episodes": 1,
+                                        "out": str(tmp_path / "ctg")}), progress=False)
+    assert s["waypoint"]["cost"] == "graph" and s["waypoint"]["snap"] == 2.0 and s["waypoint"]["hop_mse"] > 0
+    assert s["env_steps_mean"] > 0

@@ -279,6 +279,12 @@ def test_waypoint_rows_are_their_own_cells_and_record_the_lookahead(results, wm_
     other = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-lookahead", "2"])
     r2 = planning.run_row("wall", "strict", "waypoint", "tcwm", 0, other)  # another lookahead: not the kept row
     assert "wp_lookahead=2" in r2["settings"]
+    ctg = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--waypoint", "--wp-cost", "graph",
+                                        "--protocol", "strict", "--methods", "tcwm"])
+    r3 = planning.run_row("wall", "strict", "waypoint", "tcwm", 0, ctg)  # the cost-to-go: its own planner and row
+    assert r3["planner"] == "waypoint-ctg" and "wp_cost=graph" in r3["settings"] and "wp_lookahead" not in r3["settings"]
+    assert planning.wp_name(planning.parser().parse_args([*TINY, "--wp-cost", "graph", "--wp-snap", "2"])) == \
+        "waypoint-ctg-snap2"
 
 
 def test_any_trained_variant_can_be_planned_through_and_gets_its_own_rows(results, wm_runs, tmp_path):
