@@ -318,7 +318,8 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
         g = agent.graph
         summary["waypoint"] = {"lookahead": g.config.lookahead, "stride": g.config.stride, "nodes": len(g.episode),
                                "edges": g.num_edges, "radius": g.radius, "cost": g.config.cost,
-                               "snap": g.config.snap, "hop_mse": g.hop_mse}
+                               "snap": g.config.snap,
+                               "edge_rms_median": float(np.median(g.lengths.data))}
     with atomic_path(out / "episodes.csv") as tmp, tmp.open("w", newline="") as fh:
         # Rows resumed from an older log may lack newer columns: the union, in first-seen order.
         w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")

@@ -22,14 +22,16 @@ only what a user has, the world model and its training data, never the simulator
 3'. **Cost-to-go** (``cost="graph"``). A subgoal a fixed number of hops ahead paces the agent
    at the data policy's speed (a hop is one model step of *recorded* motion; on PointMaze's
    slow random data a few hundredths of the maze). Instead CEM minimises the graph's
-   cost-to-go at its last predicted latent ``z``, in hops: ``z`` is matched to its ``knn``
-   nearest nodes (the goal latent counts as a node 0 hops from the goal) and costs
-   ``min_j [hops(j -> goal) + 1 + snap * mse(z, n_j) / h]`` over them, where ``h`` is the
-   median latent MSE between consecutive nodes (a node cut off from the goal counts one hop
-   more than the farthest connected node). Only the *nearest* nodes count because latent
-   distances saturate between far-apart frames: a plan pressed against a wall matches the
-   nodes on its own side, which the graph charges the long way round, so the cheapest plan
-   is the one that goes farthest along the shortest path within the horizon.
+   cost-to-go at its last predicted latent ``z``: the shortest-path length to the goal node
+   with each edge weighted by its latent distance (RMS over the latent's entries), so the
+   cost falls smoothly with every bit of progress (hop counts are too coarse: same-place
+   matches make a few hops span a large part of the maze). ``z`` is matched to its ``knn``
+   nearest nodes (the goal latent counts as one, at length 0) and costs
+   ``min_j [length(j -> goal) + snap * rms(z - n_j)]`` over them; a node cut off from the goal
+   counts as far as the farthest connected node and one more step. Only the *nearest* nodes
+   count because latent distances saturate between far-apart frames: a plan pressed against
+   a wall matches the nodes on its own side, which the graph charges the long way round, so
+   the cheapest plan goes as far along the shortest path as the horizon allows.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ class WaypointConfig:
     cost: Literal["subgoal", "graph"] = "subgoal"
     """subgoal: CEM aims at the node ``lookahead`` hops along the path; graph: CEM minimises the graph's cost-to-go."""
     snap: float = 1.0
-    """graph: weight of a state's squared latent distance to its matched node, in median-hop units."""
+    """graph: weight of a state's latent RMS distance to its matched node, beside the path length."""
 
     def __post_init__(self) -> None:
         for name in ("stride", "max_nodes", "knn", "lookahead"):
@@ -113,14 +115,16 @@ class LatentGraph:
         src_t = np.flatnonzero(same)
         d_t = (self._flat[src_t + 1] - self._flat[src_t]).pow(2).mean(1).numpy()
         self.radius = float(np.quantile(d_t, config.radius_quantile)) if len(d_t) else 0.0
-        # One hop's typical latent MSE: the unit of the cost-to-go's snap term (never 0: repeated frames).
-        self.hop_mse = max(float(np.median(d_t)), 1e-12) if len(d_t) else 1.0
         src_k, dst_k = self._matches()
         rows = np.concatenate([src_t, src_k])
         cols = np.concatenate([src_t + 1, dst_k])
         m = len(self.episode)
         adj = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(m, m)).tocsr()
         self.adjacency = ((adj + adj.T) > 0).astype(np.float64)
+        # The same edges weighted by their latent RMS distance (a floor keeps identical frames joined).
+        a = self.adjacency.tocoo()
+        w = (self._flat[a.row] - self._flat[a.col]).pow(2).mean(1).sqrt().clamp_min(1e-6).numpy()
+        self.lengths = coo_matrix((w, (a.row, a.col)), shape=(m, m)).tocsr()
         self.num_edges = int(self.adjacency.nnz // 2)
         self.cross_edges = len(src_k)
         self._tree: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -200,23 +204,28 @@ class LatentGraph:
                                         unweighted=True)
         return self._tree[goal]
 
-    def hops_to(self, z: Tensor, z_goal: Tensor) -> float:
-        """Graph hops from the node nearest ``z`` to the node nearest ``z_goal`` (inf when not connected)."""
-        return float(self._from_goal(self.nearest(z_goal))[0][self.nearest(z)])
+    def length_to(self, goal: int) -> np.ndarray:
+        """Shortest-path length from every node to ``goal``, edges weighted by latent RMS distance (cached)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        key = -1 - goal  # beside the hop trees in the same cache
+        if key not in self._tree:
+            self._tree[key] = (dijkstra(self.lengths, directed=False, indices=goal), np.empty(0))
+        return self._tree[key][0]
 
     def cost_to_go(self, z_goal: Tensor) -> Callable[[Tensor], Tensor]:
         """The graph's cost-to-go toward ``z_goal`` (module docstring, 3'): latents ``(S, N, d)`` -> ``(S,)``."""
-        dist = self._from_goal(self.nearest(z_goal))[0]
-        far = float(dist[np.isfinite(dist)].max()) + 1.0
-        offset = torch.as_tensor(np.concatenate([[-1.0], np.where(np.isfinite(dist), dist, far)]) + 1.0,
-                                 dtype=torch.float32)  # the goal latent first, at 0
-        nodes = torch.cat([_flat(z_goal.cpu()), self._flat])
-        scale = self.config.snap / (self.hop_mse * self._flat.shape[1])  # squared distance -> MSE -> hop units
+        dist = self.length_to(self.nearest(z_goal))
+        finite = np.isfinite(dist)
+        far = float(dist[finite].max()) + float(np.median(self.lengths.data))
+        offset = torch.as_tensor(np.concatenate([[0.0], np.where(finite, dist, far)]), dtype=torch.float32)
+        nodes = torch.cat([_flat(z_goal.cpu()), self._flat])  # the goal latent first, at length 0
+        scale = self.config.snap / np.sqrt(self._flat.shape[1])  # Euclidean distance -> RMS over the entries
         k = min(self.config.knn, len(nodes))
 
         def cost(z: Tensor) -> Tensor:
-            d2, idx = torch.cdist(_flat(z.detach().cpu()), nodes).pow(2).topk(k, dim=1, largest=False)
-            return (offset[idx] + scale * d2).min(1).values.to(z.device)
+            d, idx = torch.cdist(_flat(z.detach().cpu()), nodes).topk(k, dim=1, largest=False)
+            return (offset[idx] + scale * d).min(1).values.to(z.device)
 
         return cost
 
@@ -232,7 +241,8 @@ class LatentGraph:
 
 
 class WaypointAgent:
-    """CEM-MPC toward the next waypoint of a :class:`LatentGraph` path (module docstring).
+    """CEM-MPC toward the next waypoint of a :class:`LatentGraph` path, or on its cost-to-go
+    (``graph.config.cost``; module docstring).
 
     Args:
         cem: the CEM agent that plans each step (its cost, horizon and MPC loop).
@@ -259,7 +269,7 @@ class WaypointAgent:
         """One receding-horizon plan toward the current subgoal, split into env steps."""
         z_cur = z_now[-1:] if z_now.ndim == 3 and z_now.shape[0] > 1 else z_now
         if self.graph.config.cost == "graph":
-            self.last_subgoal = {"hops": self.graph.hops_to(z_cur, z_goal), "waypoint": None}
+            self.last_subgoal = {"hops": None, "waypoint": None}
             cost = self._graph_cost(z_now, z_goal, a_hist)
             return split_frameskip(self.cem.act_cost(cost, stop=stop), self.cem.wm.frameskip)
         target, info = self.graph.subgoal(z_cur, z_goal)

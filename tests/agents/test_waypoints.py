@@ -84,25 +84,24 @@ def test_agent_hands_cem_the_waypoint_latent_and_its_recorded_proprio():
     assert torch.equal(target, goal) and np.allclose(prop, 1.0)  # the real goal keeps its own proprio
 
 
-def test_cost_to_go_counts_hops_along_the_graph_not_the_straight_line():
+def test_cost_to_go_is_the_path_length_along_the_graph_not_the_straight_line():
     graph, pts = _corner_graph()
-    assert graph.hop_mse == pytest.approx(0.5)  # one step of (1, 0) in a 2-dim latent
+    step = 1 / np.sqrt(2)  # one recorded step of (1, 0): its latent RMS distance over 2 entries
     z = lambda *xy: torch.tensor([[list(p)] for p in xy], dtype=torch.float32)  # noqa: E731
     cost = graph.cost_to_go(torch.tensor([[9.0, 9.0]]))
-    # On the graph: the hops from the matched node to the goal node, plus one; at the goal: 0.
-    # (Episode 0's (8, 0) is a same-place match of episode 1's (9, 0): 10 hops from (9, 9).)
+    # On the graph: the path length from the node to the goal node; at the goal: 0. (Episode 0's (8, 0)
+    # is a same-place match of episode 1's (9, 0), so (x, 0) is 18 - x steps from (9, 9).)
     on_path = cost(z(*pts[:9]))
-    assert torch.allclose(on_path, torch.tensor([19.0 - x for x in range(9)]))
-    assert cost(z((9.0, 9.0))).item() == pytest.approx(0.0)
-    # Here the snap term is the squared distance itself (scale 1 / (0.5 * 2)). One step short of the goal:
-    # the goal latent itself, 0 + 1, is cheaper than the node there, 1 hop + 1.
-    assert cost(z((9.0, 8.0))).item() == pytest.approx(1.0)
-    # Half a step off the L beside (4, 0): its nodes' hops plus the squared offset.
-    assert cost(z((4.0, 0.5))).item() == pytest.approx(15.0 + 0.25)
+    assert np.allclose(on_path.numpy(), [(18.0 - x) * step for x in range(9)], atol=1e-5)
+    assert cost(z((9.0, 9.0))).item() == pytest.approx(0.0, abs=1e-6)
+    assert cost(z((9.0, 8.0))).item() == pytest.approx(step, rel=1e-5)
+    # Half a step off the L beside (4, 0): the cheapest of its nearest nodes, here (5, 0), its path length
+    # plus the state's RMS distance to it.
+    assert cost(z((4.0, 0.5))).item() == pytest.approx((13.0 + np.sqrt(1.25)) * step, rel=1e-5)
     # Straight-line closer to the goal than (4, 0), but its nearest nodes lie on the corridor cut off from
-    # the goal: charged one hop more than the farthest connected node (18 + 1, + 1) plus the squared distance.
+    # the goal: charged as far as the farthest connected node and one step more, plus its distance to them.
     inside = cost(z((4.5, 3.5))).item()
-    assert inside == pytest.approx(20.0 + 0.5) and inside > on_path[4].item()
+    assert inside == pytest.approx((19.0 + np.sqrt(0.5)) * step, rel=1e-5) and inside > on_path[4].item()
 
 
 def test_graph_cost_agent_refuses_a_proprio_term():
@@ -165,5 +164,5 @@ def test_plan_eval_runs_the_waypoint_planner(tmp_path, wall_checkpoint):
     # The cost-to-go variant plans through the same CEM (its budget, warm start and executed steps).
     s = run_plan_eval(PlanEvalConfig(**{**cfg.__dict__, "wp_cost": "graph", "wp_snap": 2.0, "episodes": 1,
                                         "out": str(tmp_path / "ctg")}), progress=False)
-    assert s["waypoint"]["cost"] == "graph" and s["waypoint"]["snap"] == 2.0 and s["waypoint"]["hop_mse"] > 0
+    assert s["waypoint"]["cost"] == "graph" and s["waypoint"]["snap"] == 2.0 and s["waypoint"]["edge_rms_median"] > 0
     assert s["env_steps_mean"] > 0
