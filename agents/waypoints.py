@@ -32,6 +32,13 @@ only what a user has, the world model and its training data, never the simulator
    count because latent distances saturate between far-apart frames: a plan pressed against
    a wall matches the nodes on its own side, which the graph charges the long way round, so
    the cheapest plan goes as far along the shortest path as the horizon allows.
+
+A short cut across a wall needs two nodes on its two sides among each other's ``knn``
+nearest and within the radius, i.e. a latent that cannot tell the two sides apart.
+``benchmarks.waypoint_graph`` checks the shipped Wall graph against the recorded positions:
+no edge joins the rooms away from the door, and there the ``knn`` limit binds before the
+radius does. The graph costs one encoding pass over the nodes (cached tokens, no images)
+and ``O(M * knn)`` memory.
 """
 
 from __future__ import annotations
@@ -128,6 +135,7 @@ class LatentGraph:
         self.num_edges = int(self.adjacency.nnz // 2)
         self.cross_edges = len(src_k)
         self._tree: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._length: dict[int, np.ndarray] = {}
         log.info("latent graph: %d nodes, %d edges (%d same-place matches, radius %.4g)", m, self.num_edges,
                  self.cross_edges, self.radius)
 
@@ -208,10 +216,9 @@ class LatentGraph:
         """Shortest-path length from every node to ``goal``, edges weighted by latent RMS distance (cached)."""
         from scipy.sparse.csgraph import dijkstra
 
-        key = -1 - goal  # beside the hop trees in the same cache
-        if key not in self._tree:
-            self._tree[key] = (dijkstra(self.lengths, directed=False, indices=goal), np.empty(0))
-        return self._tree[key][0]
+        if goal not in self._length:
+            self._length[goal] = dijkstra(self.lengths, directed=False, indices=goal)
+        return self._length[goal]
 
     def cost_to_go(self, z_goal: Tensor) -> Callable[[Tensor], Tensor]:
         """The graph's cost-to-go toward ``z_goal`` (module docstring, 3'): latents ``(S, N, d)`` -> ``(S,)``."""
