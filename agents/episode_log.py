@@ -23,7 +23,10 @@ import numpy as np
 
 from tcwm_gym.atomic import atomic_path
 
-__all__ = ["EpisodeLog"]
+__all__ = ["EpisodeLog", "ANY"]
+
+ANY = object()
+"""An ``added`` key's requirement meaning "whatever value the current run has"."""
 
 log = logging.getLogger(__name__)
 
@@ -37,27 +40,33 @@ class EpisodeLog:
     Args:
         folder: the run's output folder.
         fingerprint: JSON-able settings that make two runs the same run.
-        added: fingerprint keys newer than some logs on disk: a log whose fingerprint lacks exactly
-            these keys and agrees on all others is resumed, and :meth:`start` upgrades its header.
+        added: fingerprint keys newer than some logs on disk, each with the value a run must have for
+            an older log to count as its own (:data:`ANY`: any value; a tuple of keys: all ``ANY``), e.g.
+            a new option's default, the behaviour the older log ran with. A log whose fingerprint
+            lacks some of these keys, agrees on all others and meets their requirements is resumed,
+            and :meth:`start` upgrades its header.
         path: the rows' file, when it lives elsewhere than ``folder/episodes.partial.jsonl`` (e.g. beside
             committed benchmark results, so a run outlives its scratch folder); drawn frames stay in ``folder``.
     """
 
-    def __init__(self, folder: str | Path, fingerprint: dict[str, Any], added: tuple[str, ...] = (),
+    def __init__(self, folder: str | Path, fingerprint: dict[str, Any], added: tuple[str, ...] | dict[str, Any] = (),
                  path: str | Path | None = None) -> None:
         self.folder = Path(folder)
         self.path = Path(path) if path is not None else self.folder / PARTIAL
         self.fingerprint = json.loads(json.dumps(fingerprint, sort_keys=True, default=str))
-        self.added = tuple(added)
+        self.added = dict(added) if isinstance(added, dict) else dict.fromkeys(added, ANY)
 
     def _same_run(self, old: Any) -> bool:
         if old == self.fingerprint:
             return True
-        if not isinstance(old, dict) or not self.added or any(k in old for k in self.added):
+        if not isinstance(old, dict):
             return False
-        if old != {k: v for k, v in self.fingerprint.items() if k not in self.added}:
+        missing = [k for k in self.added if k not in old]
+        if not missing or any(self.added[k] is not ANY and self.fingerprint.get(k) != self.added[k] for k in missing):
             return False
-        log.info("%s predates the fingerprint keys %s; resuming it and adding them", self.path, ", ".join(self.added))
+        if old != {k: v for k, v in self.fingerprint.items() if k not in missing}:
+            return False
+        log.info("%s predates the fingerprint keys %s; resuming it and adding them", self.path, ", ".join(missing))
         return True
 
     def load(self) -> list[dict[str, Any]]:

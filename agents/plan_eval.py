@@ -42,7 +42,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from agents.common import stream_seed, wilson_interval
-from agents.episode_log import EpisodeLog
+from agents.episode_log import ANY, EpisodeLog
 from agents.episode_stats import ReachStats
 from agents.protocols import DatasetSegments, ProtocolSettings, SimulatorCheck, held_out_episodes, resolve_protocol
 from tcwm_gym.atomic import atomic_path, write_text_atomic
@@ -51,8 +51,9 @@ __all__ = ["PlanEvalConfig", "run_plan_eval"]
 
 log = logging.getLogger(__name__)
 
-FINGERPRINT_ADDED = ("checkpoint_header",)
-"""Fingerprint keys that episode logs written before them lack (resumed, then upgraded)."""
+FINGERPRINT_ADDED = {"checkpoint_header": ANY, "wp_cost": "subgoal", "wp_snap": 1.0}
+"""Fingerprint keys that episode logs written before them lack (resumed, then upgraded), each with the
+value a run needs to continue such a log: the options' defaults, the behaviour those logs ran with."""
 
 
 @dataclass(frozen=True)

@@ -269,3 +269,8 @@ def test_a_rebuilt_checkpoint_at_the_same_path_does_not_reuse_episodes(tmp_path,
     resumed = EpisodeLog(tmp_path / "o", first, added=FINGERPRINT_ADDED)
     assert resumed.load() == [{"seed": 99, "success": False}]
     assert EpisodeLog(tmp_path / "o", {**first, "seed": 7}, added=FINGERPRINT_ADDED).load() == []
+    # Options added later (the waypoint cost): a log without them is its run only at their defaults.
+    older = {k: v for k, v in first.items() if k not in ("wp_cost", "wp_snap")}
+    EpisodeLog(tmp_path / "w", older).start([{"seed": 99, "success": True}])
+    assert EpisodeLog(tmp_path / "w", first, added=FINGERPRINT_ADDED).load() == [{"seed": 99, "success": True}]
+    assert EpisodeLog(tmp_path / "w", {**first, "wp_cost": "graph"}, added=FINGERPRINT_ADDED).load() == []
