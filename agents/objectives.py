@@ -40,7 +40,7 @@ from torch import Tensor
 
 from agents.common import as_history, as_single
 
-__all__ = ["CostFn", "latent_goal_cost", "proprio_term_kind", "position_dims", "PROPRIO_DIMS"]
+__all__ = ["CostFn", "latent_goal_cost", "batched_rollout", "proprio_term_kind", "position_dims", "PROPRIO_DIMS"]
 
 CostFn = Callable[[Tensor], Tensor]
 """Batched cost: actions ``(N, K, dA)`` -> costs ``(N,)`` (lower is better)."""
@@ -102,12 +102,10 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
         A cost function of raw env actions ``(N, K, fs * A)`` -> ``(N,)``.
     """
     dev = wm.device
-    rollout = rollout or wm.rollout
     zh, zg = as_history(z_hist, dev), as_single(z_goal, dev)
     if zh.shape[-2:] != zg.shape:
         raise ValueError(f"z_hist {tuple(zh.shape)} and z_goal {tuple(zg.shape)} must share (N, d)")
-    ah = None if a_hist is None else torch.as_tensor(np.asarray(a_hist, np.float32), device=dev).reshape(
-        1, zh.shape[1] - 1, -1)
+    imagine = batched_rollout(wm, zh, a_hist, rollout)
     kind = proprio_term_kind(wm) if alpha_proprio > 0 else None
     if wm.method == "dinowm":
         kind = "channels"  # the latent term must drop the proprio channels even at alpha = 0
@@ -126,10 +124,7 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
         g_zs = zg.mean(-2)[dims]
 
     def cost(actions: Tensor) -> Tensor:
-        n = actions.shape[0]
-        hist = zh.expand(n, *zh.shape[1:])
-        ahn = None if ah is None else ah.expand(n, *ah.shape[1:])
-        out = rollout(hist, actions, a_hist=ahn, return_proprio=use_head)
+        out = imagine(actions, use_head)
         z_last = (out[0] if use_head else out)[:, -1]
         if kind == "channels":
             vis, prop = wm.model.split_latent(z_last - zg)
@@ -144,6 +139,26 @@ def latent_goal_cost(wm: Any, z_hist: Tensor, z_goal: Tensor, alpha_proprio: flo
         return c
 
     return cost
+
+
+def batched_rollout(wm: Any, z_hist: Any, a_hist: Any = None,
+                    rollout: Callable[..., Any] | None = None) -> Callable[[Tensor, bool], Any]:
+    """``(actions (S, K, fs * A), return_proprio) -> rollout`` of every candidate from one observed history.
+
+    The history ``z_hist`` (any shape :func:`~agents.common.as_history` takes) and its actions ``a_hist``
+    are shared by all ``S`` candidates; ``rollout`` defaults to ``wm.rollout``.
+    """
+    rollout = rollout or wm.rollout
+    zh = as_history(z_hist, wm.device)
+    ah = None if a_hist is None else torch.as_tensor(np.asarray(a_hist, np.float32), device=wm.device).reshape(
+        1, zh.shape[1] - 1, -1)
+
+    def imagine(actions: Tensor, return_proprio: bool = False) -> Any:
+        n = actions.shape[0]
+        return rollout(zh.expand(n, *zh.shape[1:]), actions, a_hist=None if ah is None else ah.expand(n, *ah.shape[1:]),
+                       return_proprio=return_proprio)
+
+    return imagine
 
 
 def _kept_proprio(wm: Any, proprio_dims: str, kind: ProprioTerm | None) -> np.ndarray | None:

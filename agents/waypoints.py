@@ -51,7 +51,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from agents.common import as_history, as_single, split_frameskip
+from agents.common import as_single, split_frameskip
 
 __all__ = ["WaypointConfig", "LatentGraph", "WaypointAgent"]
 
@@ -287,17 +287,8 @@ class WaypointAgent:
 
     def _graph_cost(self, z_now: Tensor, z_goal: Tensor, a_hist: Any) -> Callable[[Tensor], Tensor]:
         """Raw actions ``(S, K, fs * A)`` -> the cost-to-go of each rollout's last latent."""
-        wm = self.cem.wm
-        rollout = self.cem.rollout or wm.rollout
-        zh = as_history(z_now, wm.device)
-        ah = None if a_hist is None else torch.as_tensor(np.asarray(a_hist, np.float32), device=wm.device).reshape(
-            1, zh.shape[1] - 1, -1)
-        to_go = self.graph.cost_to_go(as_single(z_goal, wm.device))
+        from agents.objectives import batched_rollout
 
-        def cost(actions: Tensor) -> Tensor:
-            n = actions.shape[0]
-            out = rollout(zh.expand(n, *zh.shape[1:]), actions, a_hist=None if ah is None else ah.expand(n, *ah.shape[1:]),
-                          return_proprio=False)
-            return to_go(out[:, -1])
-
-        return cost
+        imagine = batched_rollout(self.cem.wm, z_now, a_hist, self.cem.rollout)
+        to_go = self.graph.cost_to_go(as_single(z_goal, self.cem.wm.device))
+        return lambda actions: to_go(imagine(actions)[:, -1])
