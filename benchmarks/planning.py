@@ -339,7 +339,8 @@ def parser() -> argparse.ArgumentParser:
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
                    help="world-model benchmark runs, or `shipped`: the package's checkpoints (TC-WM seed 0; seed k: "
-                        "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`), "
+                        "benchmarks/checkpoints/TASK-sK.safetensors, rebuilt by `tcwm build-default TASK --seed k`; "
+                        "--methods dinowm: TASK-dinowm-sK.safetensors there, trained on the same data), "
                         "or `shipped:RECIPE`: a changed recipe's TASK-RECIPE-sK.safetensors there, as its own rows")
     p.add_argument("--rerun", action="store_true",
                    help="evaluate the requested rows again even where kept (e.g. for newer episode columns); "

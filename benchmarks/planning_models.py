@@ -2,7 +2,8 @@
 
 ``--wm-runs DIR`` names run folders ``DIR/<task>/<method>-s<seed>/best.safetensors`` (the world-model
 benchmark's); ``--wm-runs shipped`` the package's own checkpoints (seed 0) and their seed rebuilds
-(``benchmarks/checkpoints/<task>-s<k>``); ``--wm-runs shipped:RECIPE`` a changed recipe's
+(``benchmarks/checkpoints/<task>-s<k>``) and the baselines trained on the same data
+(``benchmarks/checkpoints/<task>-<method>-s<k>``); ``--wm-runs shipped:RECIPE`` a changed recipe's
 (``benchmarks/checkpoints/<task>-RECIPE-s<k>``). Shipped checkpoints are linked under ``runs/shipped*/`` so that
 plan logs land beside the links, never inside the installed package or the committed folder.
 """
@@ -13,7 +14,7 @@ from pathlib import Path
 
 from benchmarks.common import SEED_CHECKPOINTS
 
-__all__ = ["SHIPPED_RUNS", "checkpoint", "shipped_run", "recipe_run", "recipe_of", "seed_checkpoint"]
+__all__ = ["SHIPPED_RUNS", "checkpoint", "shipped_run", "baseline_command", "recipe_run", "recipe_of", "seed_checkpoint"]
 
 SHIPPED_RUNS = Path("runs/shipped")
 """Where ``--wm-runs shipped`` links the package's checkpoints."""
@@ -47,22 +48,41 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
 
     Seed 0 is the shipped checkpoint; seed ``k > 0`` is the same recipe rebuilt with ``tcwm build-default TASK
     --seed k`` (its own data, split and training), committed as ``benchmarks/checkpoints/<task>-s<k>.safetensors``
-    so that rows run on it can be re-run from any checkout. The plan logs land next to the links, never inside
-    the installed package.
+    so that rows run on it can be re-run from any checkout. A baseline method (``dinowm``, ``muzero``) is the
+    same data, split, seed, step budget and learning rate trained with that method, committed as
+    ``benchmarks/checkpoints/<task>-<method>-s<k>.safetensors`` (the baseline the shipped model is compared
+    with in planning). The plan logs land next to the links, never inside the installed package.
 
     Raises:
-        FileNotFoundError: another method (only TC-WM is shipped), or the checkpoint is not built yet.
+        FileNotFoundError: the checkpoint is not built yet (the message gives the command that builds it).
     """
     from tcwm_gym.envs.model_source import default_checkpoint
 
     if model != "tcwm":
-        raise FileNotFoundError(f"--wm-runs shipped holds TC-WM only, not {model}: pass --methods tcwm or a "
-                                "world-model benchmark folder")
+        src = seed_checkpoint(task, seed, model)
+        if not src.exists():
+            raise FileNotFoundError(f"{src} missing: --wm-runs shipped holds TC-WM and the committed baselines; "
+                                    f"train {model} on {task}'s default data with `{baseline_command(task, model, seed)}` "
+                                    f"and copy the run's best.safetensors and best.json to {src.with_suffix('.*')}, "
+                                    "or pass --methods tcwm")
+        return _linked(src, Path(root) / task / f"{model}-s{seed}")
     src = default_checkpoint(task) if seed == 0 else seed_checkpoint(task, seed)
     if not src.exists():
         extra = "" if seed == 0 else f" --seed {seed} --work-dir runs/defaults-s{seed} --out {src}"
         raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task}{extra}` first")
     return _linked(src, Path(root) / task / f"tcwm-s{seed}")
+
+
+def baseline_command(task: str, model: str, seed: int) -> str:
+    """The ``tcwm train`` command that trains ``model`` as the shipped recipe's baseline: the recipe's data
+    (``runs/defaults[-s<k>]/<task>/<task>.h5``), seed, step budget, learning rate, batch and frameskip."""
+    from tcwm_gym.defaults import RECIPES
+
+    r = RECIPES[task]
+    work = "runs/defaults" if seed == 0 else f"runs/defaults-s{seed}"
+    return (f"tcwm train {work}/{task}/{task}.h5 --method {model} --seed {seed} --steps {r.steps} --lr {r.lr} "
+            f"--batch-size {r.batch_size} --frameskip {r.frameskip} --proprio-emb-dim {r.proprio_emb_dim} "
+            f"--threads 1 --vis-steps 0 --out runs/baselines/{task}-{model}-s{seed}")
 
 
 def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path = SHIPPED_RUNS) -> Path:

@@ -315,9 +315,10 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     assert path.is_symlink() and path.resolve() == (src_dir / "wall.safetensors").resolve()
     assert (path.parent / "best.json").resolve() == (src_dir / "wall.json").resolve()
     assert planning_models.shipped_run("wall", "tcwm", 0, root=tmp_path / "shipped") == path  # idempotent
-    with pytest.raises(FileNotFoundError, match="TC-WM only"):
-        planning_models.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
     monkeypatch.setattr(planning_models, "SEED_CHECKPOINTS", tmp_path / "seeds")
+    with pytest.raises(FileNotFoundError, match="tcwm train runs/defaults/wall/wall.h5 --method dinowm --seed 0 "
+                                                "--steps 3000 --lr 0.002"):
+        planning_models.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
     with pytest.raises(FileNotFoundError, match="build-default wall --seed 1 --work-dir runs/defaults-s1 --out"):
         planning_models.shipped_run("wall", "tcwm", 1, root=tmp_path / "shipped")
     (tmp_path / "seeds").mkdir()
@@ -328,6 +329,12 @@ def test_shipped_runs_link_the_package_checkpoint(tmp_path, monkeypatch, wm_runs
     assert rebuilt.resolve() == (tmp_path / "seeds" / "wall-s1.safetensors").resolve()
     with pytest.raises(FileNotFoundError, match="build-default pusht"):
         planning_models.shipped_run("pusht", "tcwm", 0, root=tmp_path / "shipped")
+    # a committed baseline (same data and budget, another method) is linked beside the shipped model
+    for ext in (".safetensors", ".json"):
+        shutil.copy(src_dir / f"wall{ext}", tmp_path / "seeds" / f"wall-dinowm-s0{ext}")
+    baseline = planning_models.shipped_run("wall", "dinowm", 0, root=tmp_path / "shipped")
+    assert baseline == tmp_path / "shipped" / "wall" / "dinowm-s0" / "best.safetensors"
+    assert baseline.resolve() == (tmp_path / "seeds" / "wall-dinowm-s0.safetensors").resolve()
 
 
 def test_a_changed_recipe_is_its_own_models_and_rows(tmp_path, monkeypatch, wm_runs):
