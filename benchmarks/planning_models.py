@@ -75,14 +75,16 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
 
 def baseline_command(task: str, model: str, seed: int) -> str:
     """The ``tcwm train`` command that trains ``model`` as the shipped recipe's baseline: the recipe's data
-    (``runs/defaults[-s<k>]/<task>/<task>.h5``), seed, step budget, learning rate, batch and frameskip."""
+    (``runs/defaults[-s<k>]/<task>/<task>.h5``), seed, step budget, learning rate, batch and the model fields
+    the recipe sets (as the world-model benchmark trains its cells)."""
     from tcwm_gym.defaults import RECIPES
 
     r = RECIPES[task]
     work = "runs/defaults" if seed == 0 else f"runs/defaults-s{seed}"
+    model_flags = "".join(f" --{k.replace('_', '-')} {v}" for k, v in r.model_overrides().items())
     return (f"tcwm train {work}/{task}/{task}.h5 --method {model} --seed {seed} --steps {r.steps} --lr {r.lr} "
-            f"--batch-size {r.batch_size} --frameskip {r.frameskip} --proprio-emb-dim {r.proprio_emb_dim} "
-            f"--threads 1 --vis-steps 0 --out runs/baselines/{task}-{model}-s{seed}")
+            f"--batch-size {r.batch_size}{model_flags} --threads 1 --vis-steps 0 "
+            f"--out runs/baselines/{task}-{model}-s{seed}")
 
 
 def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path = SHIPPED_RUNS) -> Path:
