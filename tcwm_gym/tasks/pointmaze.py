@@ -8,7 +8,10 @@ With azimuth 90 the image is upright: +x to the right, +y up.
 
 * action: 2-D force in ``[-1, 1]``, mapped linearly to the env's actuator range;
 * proprio = state = ``(x, y, vx, vy)`` of the ball (MuJoCo ``qpos`` and ``qvel``);
-* success: ``||xy - goal_xy|| < 0.5`` (DINO-WM; the env itself uses 0.45).
+* success: ``||xy - goal_xy|| < 0.5`` (DINO-WM; the env itself uses 0.45);
+* ``substeps``: MuJoCo steps per task step. gymnasium-robotics' maze steps once (0.01 s);
+  DINO-WM's maze (D4RL's ``maze_model`` with ``frame_skip=5``) five times, so at the same
+  dataset frameskip and goal_H one of its plans spans 5x the physical time and distance.
 
 Example:
     >>> task = PointMazeTask(image_size=64)
@@ -73,6 +76,8 @@ class PointMazeTask(Task):
 
     Args:
         image_size: side length of the rendered square frame in pixels.
+        substeps: MuJoCo steps per task step, each with the same force after one velocity clip
+            (1: gymnasium-robotics' maze; 5: DINO-WM's). Data, models and plans must agree on it.
     """
 
     spec = TaskSpec(
@@ -97,10 +102,15 @@ class PointMazeTask(Task):
         source="gymnasium-robotics PointMaze_UMaze-v3",
     )
 
-    def __init__(self, image_size: int = 128) -> None:
+    def __init__(self, image_size: int = 128, substeps: int = 1) -> None:
         if image_size < 16:
             raise ValueError(f"image_size must be >= 16, got {image_size}")
-        self.spec = replace(type(self).spec, image_size=image_size)
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"pointmaze: substeps must be an integer >= 1 (1 = gymnasium-robotics, "
+                             f"5 = DINO-WM's maze), got {substeps}")
+        self.substeps = int(substeps)
+        source = type(self).spec.source + ("" if self.substeps == 1 else f", {self.substeps} MuJoCo steps per env step")
+        self.spec = replace(type(self).spec, image_size=image_size, source=source)
         self._env: Any = None  # PointMazeEnv, built on first use
         self._renderer: Any = None
         self._camera: Any = None
@@ -119,6 +129,9 @@ class PointMazeTask(Task):
             import gymnasium_robotics
         gym.register_envs(gymnasium_robotics)
         env = gym.make("PointMaze_UMaze-v3", continuing_task=True, reset_target=False).unwrapped
+        # PointEnv.step clips the velocity once, then runs do_simulation(action, frame_skip): with
+        # frame_skip = substeps that is exactly DINO-WM's maze step (clip_velocity, then 5 MuJoCo steps).
+        env.point_env.frame_skip = self.substeps
         with contextlib.suppress(OSError):  # the env leaves its generated XML in /tmp
             os.remove(env.tmp_xml_file_path)
         model = env.point_env.model
