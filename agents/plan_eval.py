@@ -119,8 +119,9 @@ class PlanEvalConfig:
     None: the checkpoint's training seed."""
     perturb: Literal["none", "noise", "jitter"] = "none"
     """Perturbation of every observed frame before encoding (goal frames stay clean)."""
-    substeps: int = 1
-    """PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze); not the models' data, so oracle/random only."""
+    substeps: int | None = None
+    """PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze); None: as the model's data. Another value than
+    the data's is for the oracle and random actions only."""
     plan_history: bool = False
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
@@ -147,11 +148,8 @@ class PlanEvalConfig:
             raise ValueError(f"--episodes {self.episodes} must be >= 1")
         if self.goal_h < 1:
             raise ValueError(f"--goal-h {self.goal_h} must be >= 1")
-        if self.substeps < 1:
+        if self.substeps is not None and self.substeps < 1:
             raise ValueError(f"--substeps {self.substeps} must be >= 1")
-        if self.substeps != 1 and self.planner not in ("oracle", "random"):
-            raise ValueError(f"--substeps {self.substeps} changes the simulator's dynamics from those of the model's "
-                             "data (1 step); use it with --planner oracle or random")
         if self.planner in ("ldp", "nn") and not self.ldp:
             raise ValueError(f"--planner {self.planner} needs --ldp DIR (train one with `tcwm train-ldp`)")
 
@@ -300,9 +298,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{st.protocol}-{cfg.planner}{suffix}")
     out.mkdir(parents=True, exist_ok=True)
     goal_options = _goal_options(cfg, st, wm)
-    if cfg.substeps != 1 and wm.task != "pointmaze":
-        raise ValueError(f"--substeps is a PointMaze option (DINO-WM's maze steps MuJoCo 5 times); {wm.task} has none")
-    task_kwargs = {} if cfg.substeps == 1 else {"substeps": cfg.substeps}
+    task_kwargs = _task_options(cfg, wm)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb, **task_kwargs)
     agent = _make_agent(cfg, st, wm, env, run_seed)
     done = EpisodeLog(out, _fingerprint(cfg), added=FINGERPRINT_ADDED, path=cfg.episode_log)
@@ -343,13 +339,31 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     return summary
 
 
+def _task_options(cfg: PlanEvalConfig, wm: Any) -> dict[str, Any]:
+    """Task options of the evaluation env: the model's data's, with ``--substeps`` if given.
+
+    Raises:
+        ValueError: ``--substeps`` on a task without it, or unlike the data's for a planner that uses the model.
+    """
+    recorded = wm.task_options
+    if cfg.substeps is None:
+        return recorded
+    if wm.task != "pointmaze":
+        raise ValueError(f"--substeps is a PointMaze option (DINO-WM's maze steps MuJoCo 5 times); {wm.task} has none")
+    data = int(recorded.get("substeps", 1))
+    if cfg.substeps != data and cfg.planner not in ("oracle", "random"):
+        raise ValueError(f"--substeps {cfg.substeps} steps the simulator unlike the model's data ({data}); "
+                         "use it with --planner oracle or random, or train a model on data collected with it")
+    return {**recorded, "substeps": cfg.substeps}
+
+
 def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     """The settings that make two runs one run: all but the episode count, where outputs go and CPU threads."""
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
     for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
-                         ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", 1)):
+                         ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None)):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

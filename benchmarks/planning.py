@@ -110,7 +110,7 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
-    if getattr(args, "substeps", 1) != 1:  # likewise: a faster maze is rows of its own
+    if getattr(args, "substeps", None) is not None:  # likewise: a faster maze is rows of its own
         base["substeps"] = args.substeps
     if (recipe := recipe_of(args.wm_runs)) is not None:  # another recipe's models: rows of their own
         base["recipe"] = recipe
@@ -148,7 +148,7 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
                 own.update(wp_cost=wp["cost"], wp_snap=wp["snap"])
                 del own["wp_lookahead"]
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
-    if summary["config"].get("substeps", 1) != 1:
+    if summary["config"].get("substeps") is not None:
         own["substeps"] = summary["config"]["substeps"]
     return own
 
@@ -195,7 +195,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          wp_lookahead=args.wp_lookahead, wp_cost=args.wp_cost, wp_snap=args.wp_snap,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          episode_log=str(episode_rows(key, partial=True)),
-                         substeps=want.get("substeps", 1),
+                         substeps=want.get("substeps"),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
@@ -341,9 +341,9 @@ def parser() -> argparse.ArgumentParser:
                         "(rows `waypoint-ctg`)")
     p.add_argument("--wp-snap", type=float, default=1.0,
                    help="waypoint, graph cost: weight of the squared latent distance to the matched nodes")
-    p.add_argument("--substeps", type=int, default=1,
-                   help="PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze, 5x the reach per plan); "
-                        "oracle and random rows only, since the models' data has 1")
+    p.add_argument("--substeps", type=int, default=None,
+                   help="PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze, 5x the reach per plan; default: "
+                        "as the models' data); oracle and random rows only")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",
@@ -366,7 +366,7 @@ def main(argv: list[str] | None = None) -> None:
 
     p = parser()
     args = p.parse_args(argv)
-    if args.substeps != 1 and (args.methods or args.ldp_tasks or args.time_plans):
+    if args.substeps is not None and (args.methods or args.ldp_tasks or args.time_plans):
         p.error(f"--substeps {args.substeps} runs the simulator faster than the models' data: only the oracle and "
                 "random rows are meaningful; pass --methods with no values and no --ldp-tasks")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")

@@ -45,6 +45,8 @@ class CollectConfig:
     """Continue an interrupted collection of the same settings."""
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the policy (Python API only)."""
+    substeps: int = 1
+    """PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze); recorded, and models trained on it plan with it."""
 
     def __post_init__(self) -> None:
         from tcwm_gym.tasks import TASKS
@@ -57,6 +59,16 @@ class CollectConfig:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
         if self.max_steps is not None and self.max_steps < 2:
             raise ValueError(f"max_steps must be >= 2, got {self.max_steps}")
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if self.substeps != 1 and self.task != "pointmaze":
+            raise ValueError(f"--substeps is a PointMaze option (DINO-WM's maze steps MuJoCo 5 times); "
+                             f"{self.task} has none")
+
+    @property
+    def task_options(self) -> dict[str, Any]:
+        """Task constructor options beyond the image size (empty for the tasks' defaults)."""
+        return {} if self.substeps == 1 else {"substeps": self.substeps}
 
 
 def episode_seed(dataset_seed: int, index: int) -> int:
@@ -68,15 +80,17 @@ def episode_seed(dataset_seed: int, index: int) -> int:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_objects(task_name: str, policy_name: str, image_size: int, policy_kwargs: dict) -> tuple:
+def _worker_objects(task_name: str, policy_name: str, image_size: int, policy_kwargs: dict,
+                    task_kwargs: dict | None = None) -> tuple:
     from tcwm_gym.policies import make_policy
     from tcwm_gym.tasks import make_task
 
-    key = (task_name, policy_name, image_size, tuple(sorted(policy_kwargs.items())))
+    task_kwargs = task_kwargs or {}
+    key = (task_name, policy_name, image_size, tuple(sorted(policy_kwargs.items())), tuple(sorted(task_kwargs.items())))
     if _WORKER.get("key") != key:
         if "task" in _WORKER:
             _WORKER["task"].close()
-        _WORKER["task"] = make_task(task_name, image_size=image_size)
+        _WORKER["task"] = make_task(task_name, image_size=image_size, **task_kwargs)
         _WORKER["policy"] = make_policy(task_name, policy_name, **policy_kwargs)
         _WORKER["key"] = key
     return _WORKER["task"], _WORKER["policy"]
@@ -84,10 +98,10 @@ def _worker_objects(task_name: str, policy_name: str, image_size: int, policy_kw
 
 def run_episode(
     task_name: str, policy_name: str, image_size: int, max_steps: int, index: int, seed: int,
-    policy_kwargs: dict | None = None,
+    policy_kwargs: dict | None = None, task_kwargs: dict | None = None,
 ) -> Episode:
     """Roll out one episode and record frames, proprio, actions, states, rewards, probes."""
-    task, policy = _worker_objects(task_name, policy_name, image_size, policy_kwargs or {})
+    task, policy = _worker_objects(task_name, policy_name, image_size, policy_kwargs or {}, task_kwargs)
     task.reset(seed=seed)
     policy.reset(task, np.random.default_rng(seed))
     frames, proprio, actions, states, rewards = [], [], [], [], []
@@ -162,13 +176,16 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
         "proprio_dim": spec.proprio_dim,
         "version": tcwm_gym.__version__,
     }
+    if cfg.task_options:  # absent for the defaults, so earlier datasets and partials keep their metadata
+        meta["task_options"] = cfg.task_options
     writer = DatasetWriter(out, meta, resume=cfg.resume)
     max_attempts = cfg.max_attempts or 5 * cfg.episodes
     accepted = len(writer.accepted_indices())
     done = writer.done_indices()
     bar = tqdm(total=cfg.episodes, initial=min(accepted, cfg.episodes), desc=f"collect {cfg.task}",
                unit="ep", disable=not progress)
-    jobs = ((cfg.task, policy_name, cfg.image_size, max_steps, k, episode_seed(cfg.seed, k), cfg.policy_kwargs)
+    jobs = ((cfg.task, policy_name, cfg.image_size, max_steps, k, episode_seed(cfg.seed, k), cfg.policy_kwargs,
+             cfg.task_options)
             for k in _attempts(0, max_attempts, done))
     try:
         if accepted < cfg.episodes:

@@ -102,7 +102,7 @@ class DatasetWriter:
     """
 
     # Metadata that must match for a partial file to be resumed.
-    _RESUME_KEYS = ("task", "policy", "seed", "image_size", "max_steps", "policy_kwargs")
+    _RESUME_KEYS = ("task", "policy", "seed", "image_size", "max_steps", "policy_kwargs", "task_options")
 
     def __init__(self, path: Path, meta: dict[str, Any], resume: bool = True) -> None:
         self.path = Path(path)

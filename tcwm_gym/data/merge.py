@@ -26,7 +26,7 @@ from tcwm_gym.errors import DatasetError
 __all__ = ["merge_datasets"]
 
 # Facts that must agree for episodes of two files to belong in one dataset.
-_SAME = ("task", "image_size", "camera", "action_dim", "proprio_dim")
+_SAME = ("task", "image_size", "camera", "action_dim", "proprio_dim", "task_options")
 
 
 def _check_compatible(first: OfflineDataset, other: OfflineDataset) -> None:

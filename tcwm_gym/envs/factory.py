@@ -82,7 +82,7 @@ def make_latent_env(task: str, checkpoint: str | Path | None = None, latent: str
     wm = resolve_world_model(checkpoint, task, device=device, encoder_backend=encoder_backend,
                              encoder_path=encoder_path)
     env = TaskEnv(task, image_size=_image_size(wm, image_size), max_episode_steps=max_episode_steps,
-                  render_mode=render_mode, **task_kwargs)
+                  render_mode=render_mode, **{**wm.task_options, **task_kwargs})
     return TCWMObservationWrapper(env, wm, latent=latent, history=history)
 
 
@@ -140,7 +140,7 @@ def make_latent_vec_env(task_or_id: str, num_envs: int, checkpoint: str | Path |
     register_envs()
     venv = gym.make_vec(f"TCWMTask-{ENV_NAMES[task]}-v0", num_envs=int(num_envs),
                         vectorization_mode=vectorization_mode, vector_kwargs=vkw,
-                        image_size=_image_size(wm, image_size), **env_kwargs)
+                        image_size=_image_size(wm, image_size), **{**wm.task_options, **env_kwargs})
     return TCWMVectorObservationWrapper(venv, wm, latent=latent, history=history, task=task)
 
 

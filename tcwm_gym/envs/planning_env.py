@@ -112,6 +112,8 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         self.wm = resolve_world_model(world_model, name, device=device)
         if image_size is None and not isinstance(task, Task) and self.wm.header.get("image_size"):
             image_size = int(self.wm.header["image_size"])
+        if not isinstance(task, Task):  # step the simulator as the model's data did, unless told otherwise
+            task_kwargs = {**self.wm.task_options, **task_kwargs}
         self._env = TaskEnv(task, image_size=image_size, **task_kwargs)
         self.task = self._env.task
         spec = self.task.spec

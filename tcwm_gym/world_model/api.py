@@ -71,6 +71,11 @@ class TCWMWorldModel:
         return str(self.header["task"])
 
     @property
+    def task_options(self) -> dict[str, Any]:
+        """Task constructor options the training data was collected with (e.g. PointMaze ``substeps``)."""
+        return dict(self.header.get("task_options") or {})
+
+    @property
     def method(self) -> str:
         return self.cfg.method
 

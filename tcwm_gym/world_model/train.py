@@ -142,6 +142,9 @@ class Trainer:
                       "train_episodes": self.train_idx.tolist(), "val_episodes": self.val_idx.tolist(),
                       "dataset_meta": {k: self.ds.meta.get(k) for k in ("task", "policy", "seed", "version")}},
             "metrics": metrics or {},
+            # the simulator options the data was collected with (PointMaze substeps), so envs built for
+            # this model step as its data did; absent for the defaults
+            **({"task_options": dict(self.ds.meta["task_options"])} if self.ds.meta.get("task_options") else {}),
         }
 
     def dataset_size(self) -> dict[str, int]:

@@ -274,3 +274,30 @@ def test_a_rebuilt_checkpoint_at_the_same_path_does_not_reuse_episodes(tmp_path,
     EpisodeLog(tmp_path / "w", older).start([{"seed": 99, "success": True}])
     assert EpisodeLog(tmp_path / "w", first, added=FINGERPRINT_ADDED).load() == [{"seed": 99, "success": True}]
     assert EpisodeLog(tmp_path / "w", {**first, "wp_cost": "graph"}, added=FINGERPRINT_ADDED).load() == []
+
+
+def test_substeps_follow_the_models_data_and_others_are_for_the_simulator_planners(tmp_path, wall_checkpoint):
+    from types import SimpleNamespace
+
+    from agents.plan_eval import _fingerprint, _task_options
+
+    ckpt, _ = wall_checkpoint
+    with pytest.raises(ValueError, match="substeps"):
+        PlanEvalConfig(checkpoint=str(ckpt), planner="oracle", substeps=0)
+    maze = SimpleNamespace(task="pointmaze", task_options={})
+    fast_maze = SimpleNamespace(task="pointmaze", task_options={"substeps": 5})
+
+    def cfg(planner, substeps=None):
+        return PlanEvalConfig(checkpoint=str(ckpt), planner=planner, substeps=substeps)
+
+    assert _task_options(cfg("cem"), maze) == {} and _task_options(cfg("cem"), fast_maze) == {"substeps": 5}
+    assert _task_options(cfg("oracle", 5), maze) == {"substeps": 5}  # the simulator alone may step faster
+    assert _task_options(cfg("cem", 5), fast_maze) == {"substeps": 5}  # as its data: allowed
+    with pytest.raises(ValueError, match="unlike the model's data"):
+        _task_options(cfg("cem", 5), maze)
+    # the default leaves the fingerprint as logs written before the option have it, so they still resume
+    assert "substeps" not in _fingerprint(cfg("random"))
+    assert _fingerprint(cfg("random", 5))["substeps"] == 5
+    with pytest.raises(ValueError, match="PointMaze option"):  # the wall model's task has no substeps
+        run_plan_eval(PlanEvalConfig(checkpoint=str(ckpt), planner="random", substeps=5, episodes=1,
+                                     out=str(tmp_path / "r")), progress=False)

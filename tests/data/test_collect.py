@@ -96,3 +96,19 @@ def test_dataset_level_filter_drops_low_return_episodes(tmp_path, monkeypatch):
     _, summary = _arrays(out)
     assert summary["episodes"] == 2 and summary["policy_stats"]["filtered_out"] == 2
 
+
+
+def test_pointmaze_substeps_are_recorded_and_change_the_dynamics(tmp_path):
+    def states(substeps, name):
+        out = collect(CollectConfig(task="pointmaze", episodes=1, max_steps=12, out=str(tmp_path / name),
+                                    image_size=16, substeps=substeps), progress=False)
+        with OfflineDataset(out) as ds:
+            return ds.meta.get("task_options"), ds.episode(0)["states"]
+
+    (opts1, s1), (opts5, s5) = states(1, "one.h5"), states(5, "five.h5")
+    assert opts1 is None and opts5 == {"substeps": 5}  # the default leaves the metadata as it was
+    np.testing.assert_allclose(s1[0], s5[0])  # same seed, same start
+    path1, path5 = np.abs(np.diff(s1[:, :2], axis=0)).sum(), np.abs(np.diff(s5[:, :2], axis=0)).sum()
+    assert path5 > 2.0 * path1  # the same forces, held 5x as long
+    with pytest.raises(ValueError, match="PointMaze option"):
+        CollectConfig(task="wall", substeps=5)

@@ -258,3 +258,33 @@ def test_perturb_corrupts_observed_frames_only_and_is_seeded(ckpt, kind):
     assert noisy.perturb.kind == kind and not np.allclose(other["observation"], b["observation"])
     with pytest.raises(ValueError, match="unknown perturbation"):
         _env(ckpt, perturb="blur")
+
+
+def test_envs_step_the_simulator_as_the_models_data_did(tmp_path):
+    """A model trained on PointMaze data collected at 5 substeps gets envs that step 5 times too."""
+    from conftest import TINY_MODEL
+
+    from tcwm_gym.data.collect import CollectConfig, collect
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+    from tcwm_gym.envs.factory import make_latent_env
+    from tcwm_gym.world_model import load_world_model
+    from tcwm_gym.world_model.train import TrainConfig, train
+
+    torch.set_num_threads(1)
+    data = collect(CollectConfig(task="pointmaze", episodes=3, max_steps=12, out=str(tmp_path / "m.h5"),
+                                 image_size=16, substeps=5), progress=False)
+    cache = embed_dataset(data, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    train(TrainConfig(dataset=str(data), cache=str(cache), out=str(tmp_path / "run"), steps=2, batch_size=4,
+                      val_batches=1, vis_steps=0), {**TINY_MODEL, "proprio_emb_dim": 4}, progress=False)
+    ckpt = tmp_path / "run" / "best.safetensors"
+    wm = load_world_model(ckpt)
+    assert wm.task_options == {"substeps": 5}
+    env = TCWMPlanningEnv("pointmaze", wm)
+    latent = make_latent_env("pointmaze", checkpoint=ckpt)
+    try:
+        assert env.task.substeps == 5 and latent.unwrapped.task.substeps == 5
+        assert TCWMPlanningEnv("pointmaze", wm, substeps=1).task.substeps == 1  # an explicit option wins
+    finally:
+        env.close()
+        latent.close()

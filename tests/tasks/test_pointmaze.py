@@ -190,3 +190,20 @@ def test_success_and_failure_states(task):
 
 def test_camera_is_fixed():
     assert CAMERA["elevation"] == -90.0 and CAMERA["azimuth"] == 90.0 and CAMERA["distance"] == 5.0
+
+
+def test_substeps_stretch_one_step_as_dinowm_maze():
+    """DINO-WM's maze steps MuJoCo 5 times per env step: the same 25 forces carry the ball ~5x as far."""
+    moved = {}
+    for k in (1, 5):
+        t = PointMazeTask(image_size=16, substeps=k)
+        t.reset(seed=0)
+        t.set_state(np.array([-1.0, 1.0, 0.0, 0.0]))  # top arm, at rest, facing its open length along +x
+        for _ in range(10):
+            t.step(np.array([1.0, 0.0]))
+        moved[k] = t.get_state()[0] + 1.0
+        assert (k == 1) == ("MuJoCo steps per env step" not in t.spec.source)
+        t.close()
+    assert moved[1] > 0.0 and moved[5] > 3.0 * moved[1]
+    with pytest.raises(ValueError, match="substeps"):
+        PointMazeTask(substeps=0)
