@@ -43,6 +43,8 @@ class DefaultRecipe:
     """Collection workers."""
     policy: str | None = None
     """Behaviour policy of the collection (None: the task's own default)."""
+    substeps: int = 1
+    """PointMaze: MuJoCo steps per env step of the collection (5 = DINO-WM's maze)."""
 
     def model_overrides(self) -> dict[str, int]:
         """The model-config fields this recipe sets (the rest are the cpu profile's)."""
@@ -82,8 +84,8 @@ def recipe_policy(task: str, recipe: DefaultRecipe) -> str:
     return recipe.policy or task_spec(task).default_policy
 
 
-def check_policy(data: Path, policy: str) -> None:
-    """Refuse to reuse a dataset collected with another behaviour policy than the recipe's.
+def check_policy(data: Path, policy: str, want_substeps: int | None = None) -> None:
+    """Refuse to reuse a dataset collected with another behaviour policy (or PointMaze substeps) than the recipe's.
 
     Raises:
         ValueError: the dataset's policy differs (the message names the fix).
@@ -92,9 +94,13 @@ def check_policy(data: Path, policy: str) -> None:
 
     with OfflineDataset(data) as ds:
         found = ds.summary().get("policy")
+        substeps = int((ds.meta.get("task_options") or {}).get("substeps", 1))
     if found is not None and found != policy:
         raise ValueError(f"{data} was collected with policy {found!r}, the recipe asks for {policy!r}; "
                          f"use another --work-dir or delete {data.parent}")
+    if want_substeps is not None and substeps != want_substeps:
+        raise ValueError(f"{data} was collected at {substeps} MuJoCo steps per env step, the recipe asks for "
+                         f"{want_substeps}; use another --work-dir or delete {data.parent}")
 
 
 def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, progress: bool = True,
@@ -112,9 +118,10 @@ def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed
     data = work / f"{task}.h5"
     if not data.exists():
         collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
-                              seed=seed, workers=recipe.workers, policy=recipe.policy), progress=progress)
+                              seed=seed, workers=recipe.workers, policy=recipe.policy, substeps=recipe.substeps),
+                progress=progress)
     else:
-        check_policy(data, recipe_policy(task, recipe))
+        check_policy(data, recipe_policy(task, recipe), recipe.substeps)
     cache = embedding_path(data, "efficientnet-lite0")
     if not cache.exists():
         embed_dataset(data, load_encoder("efficientnet-lite0"), progress=progress)

@@ -38,6 +38,9 @@ def test_a_dataset_of_another_policy_is_not_reused(tmp_path):
     check_policy(path, "random")
     with pytest.raises(ValueError, match="collected with policy 'random', the recipe asks for 'drift'"):
         check_policy(path, "drift")
+    check_policy(path, "random", 1)  # collected at the default single step
+    with pytest.raises(ValueError, match="collected at 1 MuJoCo steps per env step, the recipe asks for 5"):
+        check_policy(path, "random", 5)
     assert recipe_policy("wall", RECIPES["wall"]) == (RECIPES["wall"].policy or "random")
     assert recipe_policy("pusht", DefaultRecipe(episodes=1)) == "mixed"
 
@@ -48,3 +51,4 @@ def test_rebuild_command_names_the_recipe_overrides():
     assert rebuild_command("wall", 0, {}) == "tcwm build-default wall --seed 0"
     assert rebuild_command("reacher", 1, {"policy": "random", "episodes": 40}) == \
         "tcwm build-default reacher --seed 1 --episodes 40 --policy random"
+    assert rebuild_command("pointmaze", 0, {"substeps": 5}) == "tcwm build-default pointmaze --seed 0 --substeps 5"

@@ -72,6 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=None, help="override the recipe's episode count")
     p.add_argument("--steps", type=int, default=None, help="override the recipe's optimiser steps")
     p.add_argument("--policy", default=None, help="override the recipe's behaviour policy (see `tcwm collect --help`)")
+    p.add_argument("--substeps", type=int, default=None,
+                   help="PointMaze: MuJoCo steps per env step of the data (5 = DINO-WM's maze)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=cmd_build_default)
 
@@ -103,8 +105,8 @@ def cmd_build_default(args: argparse.Namespace) -> int:
     from tcwm_gym.defaults import build_default
 
     os.environ.setdefault("MPLBACKEND", "Agg")
-    over = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps), ("policy", args.policy))
-            if v is not None}
+    over = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps), ("policy", args.policy),
+                              ("substeps", args.substeps)) if v is not None}
     res = build_default(args.task, work_dir=args.work_dir, seed=args.seed, out=args.out,
                         progress=not args.no_progress, **over)
     print(json.dumps(res, default=str))
