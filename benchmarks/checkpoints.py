@@ -85,6 +85,8 @@ def recipe_overrides(head: dict[str, Any]) -> str:
         policy = rec.get("policy") or task_spec(task).default_policy
         if policy != recipe_policy(task, now):
             flags.append(f"--policy {policy}")
+        if rec.get("substeps", 1) != now.substeps:  # PointMaze stepped as DINO-WM's maze
+            flags.append(f"--substeps {rec['substeps']}")
         return " ".join(flags)
     words = str(rec.get("command", "")).split()
     return " ".join(words[words.index("--seed") + 2:]) if "--seed" in words else ""

@@ -97,6 +97,10 @@ def test_a_recorded_recipe_is_compared_with_todays_shipped_one(wall_checkpoint):
     assert recipe_overrides({**head, "task": "reacher", "recipe": {**rec, "policy": "random"}}) == ""
     assert recipe_overrides({**head, "task": "reacher", "recipe": {**rec, "policy": "random", "steps": 10}}) == \
         "--steps 10"
+    maze = RECIPES["pointmaze"]
+    rec = {"episodes": maze.episodes, "steps": maze.steps, "substeps": 5}
+    assert recipe_overrides({**head, "task": "pointmaze", "recipe": rec}) == "--substeps 5"  # DINO-WM's maze
+    assert recipe_overrides({**head, "task": "pointmaze", "recipe": {**rec, "substeps": 1}}) == ""
 
 
 def test_the_shipped_file_itself_is_not_listed_twice(wall_checkpoint, tmp_path, monkeypatch):
