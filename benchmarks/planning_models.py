@@ -92,11 +92,23 @@ def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path =
     behaviour policy), committed as ``benchmarks/checkpoints/<task>-<recipe>-s<seed>.safetensors`` and linked
     as ``<root>-<recipe>/<task>/tcwm-s<seed>/best.safetensors``. Its rows are their own (:func:`requested`).
 
+    A baseline method is that recipe's data, split, seed and budget trained with the method, committed as
+    ``<task>-<recipe>-<method>-s<seed>`` (as :func:`shipped_run`'s baselines are for the shipped recipe).
+
     Raises:
-        FileNotFoundError: another method, or the checkpoint is not built yet.
+        FileNotFoundError: the checkpoint is not built yet (the message says how to build it).
     """
     if model != "tcwm":
-        raise FileNotFoundError(f"--wm-runs shipped:{recipe} holds TC-WM only, not {model}: pass --methods tcwm")
+        src = seed_checkpoint(task, seed, f"{recipe}-{model}")
+        if not src.exists():
+            work = f"runs/defaults-{recipe}" + ("" if seed == 0 else f"-s{seed}")
+            command = baseline_command(task, model, seed).replace(f"runs/defaults{'' if seed == 0 else f'-s{seed}'}/",
+                                                                  f"{work}/", 1).replace(
+                f"runs/baselines/{task}-{model}-", f"runs/baselines/{task}-{recipe}-{model}-")
+            raise FileNotFoundError(f"{src} missing: train {model} on the '{recipe}' recipe's data with `{command}` "
+                                    f"(its data in {work}) and copy the run's best.safetensors and best.json to "
+                                    f"{src.with_suffix('.*')}, or pass --methods tcwm")
+        return _linked(src, Path(f"{root}-{recipe}") / task / f"{model}-s{seed}")
     src = seed_checkpoint(task, seed, recipe)
     if not src.exists():
         raise FileNotFoundError(f"{src} missing: run `tcwm build-default {task} --seed {seed} "

@@ -348,8 +348,12 @@ def test_a_changed_recipe_is_its_own_models_and_rows(tmp_path, monkeypatch, wm_r
     path = planning_models.recipe_run("wall", "tcwm", 0, "random", root=tmp_path / "shipped")
     assert path == tmp_path / "shipped-random" / "wall" / "tcwm-s0" / "best.safetensors"
     assert path.resolve() == (tmp_path / "seeds" / "wall-random-s0.safetensors").resolve()
-    with pytest.raises(FileNotFoundError, match="TC-WM only"):
+    with pytest.raises(FileNotFoundError, match="runs/defaults-random/wall/wall.h5 --method dinowm"):
         planning_models.recipe_run("wall", "dinowm", 0, "random", root=tmp_path / "shipped")
+    for ext in (".safetensors", ".json"):  # a baseline trained on that recipe's data sits beside its TC-WM
+        shutil.copy(wm_runs / "wall" / "tcwm-s0" / f"best{ext}", tmp_path / "seeds" / f"wall-random-dinowm-s0{ext}")
+    base = planning_models.recipe_run("wall", "dinowm", 0, "random", root=tmp_path / "shipped")
+    assert base == tmp_path / "shipped-random" / "wall" / "dinowm-s0" / "best.safetensors" and base.exists()
     shipped = planning.parser().parse_args([*TINY, "--wm-runs", "shipped"])
     changed = planning.parser().parse_args([*TINY, "--wm-runs", "shipped:random"])
     want = planning.requested(changed, "strict", False)
