@@ -44,13 +44,15 @@ from tqdm.auto import tqdm
 from agents.common import stream_seed, wilson_interval
 from agents.episode_log import ANY, EpisodeLog
 from agents.episode_stats import ReachStats
-from agents.protocols import DatasetSegments, ProtocolSettings, SimulatorCheck, held_out_episodes, resolve_protocol
+from agents.protocols import (DINOWM_MAZE_VELOCITY, DatasetSegments, ProtocolSettings, SimulatorCheck,
+                              held_out_episodes, resolve_protocol)
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["PlanEvalConfig", "run_plan_eval"]
 
 log = logging.getLogger(__name__)
 
+_VELOCITY_STREAM = 0x56454C4F  # "VELO": the start velocities' own seed stream
 FINGERPRINT_ADDED = {"checkpoint_header": ANY, "wp_cost": "subgoal", "wp_snap": 1.0}
 """Fingerprint keys that episode logs written before them lack (resumed, then upgraded), each with the
 value a run needs to continue such a log: the options' defaults, the behaviour those logs ran with."""
@@ -122,6 +124,9 @@ class PlanEvalConfig:
     substeps: int | None = None
     """PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze); None: as the model's data. Another value than
     the data's is for the oracle and random actions only."""
+    start_velocity: Literal["rest", "dinowm"] = "rest"
+    """PointMaze, task-sampled starts: at rest, or moving as DINO-WM's maze sampler starts them (uniform in
+    +-5.226 per axis, its velocity bound)."""
     plan_history: bool = False
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
@@ -274,7 +279,18 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
 
 
 def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
-    """``seed -> reset options``: dataset segments, or ``{}`` for the task's own sampler."""
+    """``seed -> reset options``: dataset segments, or the task's own sampler (``{}``, or a start velocity).
+
+    Raises:
+        ValueError: ``--start-velocity dinowm`` off PointMaze or with dataset segments (their starts carry
+            the recorded velocity).
+    """
+    if cfg.start_velocity != "rest":
+        if wm.task != "pointmaze" or st.goal_source != "random":
+            raise ValueError(f"--start-velocity {cfg.start_velocity} is for PointMaze starts from the task's sampler "
+                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
+        return lambda seed: {"start_velocity": np.random.default_rng(stream_seed(seed, _VELOCITY_STREAM)).uniform(
+            -DINOWM_MAZE_VELOCITY, DINOWM_MAZE_VELOCITY, 2)}
     if st.goal_source == "random":
         return lambda seed: {}
     path, episodes = held_out_episodes(wm.header, cfg.dataset)
@@ -363,7 +379,8 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
     for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
-                         ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None)):
+                         ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
+                         ("start_velocity", "rest")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

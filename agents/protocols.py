@@ -42,7 +42,7 @@ from agents.common import split_frameskip, stream_seed
 from agents.oracle import replay, restored_state
 
 __all__ = ["Protocol", "GoalSource", "ProtocolSettings", "resolve_protocol", "DatasetSegments", "held_out_episodes",
-           "SimulatorCheck", "DINOWM", "STRICT", "GOAL_H"]
+           "SimulatorCheck", "DINOWM", "STRICT", "GOAL_H", "DINOWM_MAZE_VELOCITY"]
 
 Protocol = Literal["strict", "dinowm"]
 GoalSource = Literal["random", "dataset"]
@@ -54,6 +54,8 @@ DINOWM = {"samples": 300, "topk": 30, "iterations": 10, "max_replans": 50, "min_
 DINOWM_ITERATIONS = {"pusht": 30}
 DINOWM_ALPHA = {"wall": 1.0, "pusht": 1.0}
 DINOWM_GOAL_SOURCE: dict[str, GoalSource] = {"wall": "random", "pointmaze": "random"}
+DINOWM_MAZE_VELOCITY = 5.2262554
+"""Bound of the uniform start velocity per axis of DINO-WM's maze sampler (its ``STATE_RANGES``)."""
 STRICT = {"horizon": 5, "samples": 300, "topk": 30, "iterations": 10, "execute": 5, "alpha_proprio": 0.0,
           "max_replans": 50, "min_std": 0.05}
 _SEGMENT_STREAM = 0x5345474D  # "SEGM": the dataset segment draw's own seed stream

@@ -17,7 +17,9 @@ Goals come from ``reset(options=...)``:
   start state already satisfies it.
 
 ``{"start_state": s}`` (with any of the above) starts the episode from ``s`` instead of the
-seed's start, e.g. the first state of a dataset segment. The goal's raw proprio is kept as
+seed's start, e.g. the first state of a dataset segment. ``{"start_velocity": (vx, vy)}`` keeps
+the seed's start position and gives it that velocity (the point-mass tasks, whose state is
+``(x, y, vx, vy)``: PointMaze, Wall), as DINO-WM's maze sampler starts its ball moving. The goal's raw proprio is kept as
 :attr:`TCWMPlanningEnv.goal_proprio` for the planners' proprio cost term.
 
 ``perturb="noise"|"jitter"`` corrupts every *observed* frame before it is encoded (the paper's
@@ -63,7 +65,7 @@ from tcwm_gym.world_model.api import TCWMWorldModel
 
 __all__ = ["TCWMPlanningEnv", "CALIBRATION_SEEDS", "CALIBRATION_FRACTION"]
 
-_GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset", "start_state"}
+_GOAL_KEYS = {"goal_image", "goal_proprio", "goal_state", "goal_from_dataset", "start_state", "start_velocity"}
 _PERTURB_STREAM = 0x9E77  # mixed with the episode seed: the perturbation never replays the task's stream
 
 
@@ -251,6 +253,9 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         if "start_state" in options:  # e.g. the first state of a dataset segment (DINO-WM's dset goals)
             self.task.set_state(np.asarray(options["start_state"], dtype=np.float64))
             obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
+        if "start_velocity" in options:
+            self._set_start_velocity(options["start_velocity"])
+            obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
         self._set_goal(options)
         self._zs, self._acts, self._steps = [self._encode(self.perturb(obs["pixels"]), obs["proprio"])], [], 0
         ag = self._pooled(self._zs[-1])
@@ -330,6 +335,16 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
     def _push(self, zs: list[Tensor | None], acts: list[np.ndarray]) -> None:
         self._zs = (self._zs + zs)[-self._hist_len:]
         self._acts = (self._acts + acts)[-(self._hist_len - 1):] if self._hist_len > 1 else []
+
+    def _set_start_velocity(self, velocity: Any) -> None:
+        """Give the start state ``velocity``; only for tasks whose state is ``(x, y, vx, vy)``."""
+        if tuple(self.task.spec.proprio_names) != ("x", "y", "vx", "vy"):
+            raise ValueError(f"reset option start_velocity needs a point-mass task with state (x, y, vx, vy) "
+                             f"(pointmaze, wall); {self.task.spec.name} has {self.task.spec.proprio_names}")
+        v = np.asarray(velocity, dtype=np.float64).reshape(-1)
+        if v.shape != (2,):
+            raise ValueError(f"reset option start_velocity must be (vx, vy), got shape {np.shape(velocity)}")
+        self.task.set_state(np.concatenate([self.task.get_state()[:2], v]))
 
     def _set_goal(self, options: dict[str, Any]) -> None:
         """Choose this episode's goal (state and/or frame), encode it, tell the task."""

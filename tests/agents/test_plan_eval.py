@@ -301,3 +301,26 @@ def test_substeps_follow_the_models_data_and_others_are_for_the_simulator_planne
     with pytest.raises(ValueError, match="PointMaze option"):  # the wall model's task has no substeps
         run_plan_eval(PlanEvalConfig(checkpoint=str(ckpt), planner="random", substeps=5, episodes=1,
                                      out=str(tmp_path / "r")), progress=False)
+
+
+def test_start_velocity_draws_dinowm_maze_starts_from_its_own_stream(tmp_path, wall_checkpoint):
+    from types import SimpleNamespace
+
+    from agents.plan_eval import _fingerprint, _goal_options
+    from agents.protocols import DINOWM_MAZE_VELOCITY, resolve_protocol
+
+    ckpt, _ = wall_checkpoint
+    maze = SimpleNamespace(task="pointmaze", header={})
+    moving = PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm", start_velocity="dinowm")
+    st = resolve_protocol(moving, "pointmaze", 5, 100)
+    draw = _goal_options(moving, st, maze)
+    v = np.stack([draw(seed)["start_velocity"] for seed in range(99, 149)])
+    assert v.shape == (50, 2) and np.all(np.abs(v) <= DINOWM_MAZE_VELOCITY)
+    assert v.std() > 2.0  # spread over the bound, not at rest
+    np.testing.assert_array_equal(draw(99)["start_velocity"], v[0])  # deterministic per episode seed
+    assert _goal_options(PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm"), st, maze)(99) == {}
+    assert "start_velocity" not in _fingerprint(PlanEvalConfig(checkpoint=str(ckpt)))  # old logs still resume
+    assert _fingerprint(moving)["start_velocity"] == "dinowm"
+    with pytest.raises(ValueError, match="PointMaze starts"):  # the wall checkpoint's task
+        run_plan_eval(PlanEvalConfig(checkpoint=str(ckpt), planner="random", protocol="dinowm",
+                                     start_velocity="dinowm", episodes=1, out=str(tmp_path / "r")), progress=False)

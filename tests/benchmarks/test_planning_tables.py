@@ -387,3 +387,13 @@ def test_substeps_are_rows_of_their_own_and_refused_for_model_planners(results, 
     with pytest.raises(SystemExit):  # the models were trained at 1 substep: only oracle / random rows
         planning.main([*TINY, "--wm-runs", str(wm_runs), "--substeps", "5", "--methods", "tcwm"])
     assert "only the oracle and random rows" in capsys.readouterr().err
+
+
+def test_moving_maze_starts_are_rows_of_their_own(wm_runs):
+    clean = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
+    moving = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--start-velocity", "dinowm"])
+    assert "start_velocity" not in planning.requested(clean, "dinowm", False)  # the default keeps its ids
+    want = planning.requested(moving, "dinowm", False)
+    assert want["start_velocity"] == "dinowm"
+    assert planning.settings_id(want) != planning.settings_id(planning.requested(clean, "dinowm", False))
+    assert planning.budget_label(want).endswith("-svdinowm")

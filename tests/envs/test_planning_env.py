@@ -121,6 +121,19 @@ def test_goal_state_is_rendered_then_the_start_restored(ckpt):
     assert info["is_success"] is True
 
 
+def test_start_velocity_keeps_the_seeds_start_position(ckpt):
+    env = _env(ckpt)
+    env.reset(seed=5)
+    start = env.task.get_state()
+    obs, _ = env.reset(seed=5, options={"start_velocity": [1.5, -2.0], "goal_state": np.array([50.0, 50.0, 0, 0])})
+    np.testing.assert_array_equal(env.task.get_state(), [start[0], start[1], 1.5, -2.0])
+    # The observation is encoded from the moving start (its proprio carries the velocity).
+    expected = _pooled(env, env.task.render(), env.task.proprio())
+    np.testing.assert_allclose(obs["observation"], expected, atol=1e-6)
+    with pytest.raises(ValueError, match=r"start_velocity must be \(vx, vy\)"):
+        env.reset(seed=5, options={"start_velocity": [1.0, 2.0, 3.0]})
+
+
 def test_goal_image_uses_the_latent_threshold(ckpt):
     env = _env(ckpt)
     env.reset(seed=2)
