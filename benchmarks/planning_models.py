@@ -73,18 +73,23 @@ def shipped_run(task: str, model: str, seed: int, root: str | Path = SHIPPED_RUN
     return _linked(src, Path(root) / task / f"tcwm-s{seed}")
 
 
-def baseline_command(task: str, model: str, seed: int) -> str:
-    """The ``tcwm train`` command that trains ``model`` as the shipped recipe's baseline: the recipe's data
-    (``runs/defaults[-s<k>]/<task>/<task>.h5``), seed, step budget, learning rate, batch and the model fields
-    the recipe sets (as the world-model benchmark trains its cells)."""
+def baseline_work(seed: int, recipe: str | None = None) -> str:
+    """Work folder of a recipe's default data: ``runs/defaults[-<recipe>][-s<k>]``."""
+    return "runs/defaults" + ("" if recipe is None else f"-{recipe}") + ("" if seed == 0 else f"-s{seed}")
+
+
+def baseline_command(task: str, model: str, seed: int, recipe: str | None = None) -> str:
+    """The ``tcwm train`` command that trains ``model`` as the shipped recipe's baseline (or a changed
+    ``recipe``'s): that recipe's data (:func:`baseline_work`), seed, step budget, learning rate, batch and the
+    model fields the recipe sets (as the world-model benchmark trains its cells)."""
     from tcwm_gym.defaults import RECIPES
 
     r = RECIPES[task]
-    work = "runs/defaults" if seed == 0 else f"runs/defaults-s{seed}"
+    name = task if recipe is None else f"{task}-{recipe}"
     model_flags = "".join(f" --{k.replace('_', '-')} {v}" for k, v in r.model_overrides().items())
-    return (f"tcwm train {work}/{task}/{task}.h5 --method {model} --seed {seed} --steps {r.steps} --lr {r.lr} "
-            f"--batch-size {r.batch_size}{model_flags} --threads 1 --vis-steps 0 "
-            f"--out runs/baselines/{task}-{model}-s{seed}")
+    return (f"tcwm train {baseline_work(seed, recipe)}/{task}/{task}.h5 --method {model} --seed {seed} "
+            f"--steps {r.steps} --lr {r.lr} --batch-size {r.batch_size}{model_flags} --threads 1 --vis-steps 0 "
+            f"--out runs/baselines/{name}-{model}-s{seed}")
 
 
 def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path = SHIPPED_RUNS) -> Path:
@@ -101,12 +106,9 @@ def recipe_run(task: str, model: str, seed: int, recipe: str, root: str | Path =
     if model != "tcwm":
         src = seed_checkpoint(task, seed, f"{recipe}-{model}")
         if not src.exists():
-            work = f"runs/defaults-{recipe}" + ("" if seed == 0 else f"-s{seed}")
-            command = baseline_command(task, model, seed).replace(f"runs/defaults{'' if seed == 0 else f'-s{seed}'}/",
-                                                                  f"{work}/", 1).replace(
-                f"runs/baselines/{task}-{model}-", f"runs/baselines/{task}-{recipe}-{model}-")
-            raise FileNotFoundError(f"{src} missing: train {model} on the '{recipe}' recipe's data with `{command}` "
-                                    f"(its data in {work}) and copy the run's best.safetensors and best.json to "
+            raise FileNotFoundError(f"{src} missing: train {model} on the '{recipe}' recipe's data with "
+                                    f"`{baseline_command(task, model, seed, recipe)}` "
+                                    f"(its data in {baseline_work(seed, recipe)}) and copy the run's best.safetensors and best.json to "
                                     f"{src.with_suffix('.*')}, or pass --methods tcwm")
         return _linked(src, Path(f"{root}-{recipe}") / task / f"{model}-s{seed}")
     src = seed_checkpoint(task, seed, recipe)

@@ -252,9 +252,9 @@ class TCWMPlanningEnv(_goal_env_base()):  # type: ignore[misc]
         obs, _ = self._env.reset(seed=task_seed)
         if "start_state" in options:  # e.g. the first state of a dataset segment (DINO-WM's dset goals)
             self.task.set_state(np.asarray(options["start_state"], dtype=np.float64))
-            obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
         if "start_velocity" in options:
             self._set_start_velocity(options["start_velocity"])
+        if options.keys() & {"start_state", "start_velocity"}:  # observe the start actually set, once
             obs = {"pixels": self.task.render(), "proprio": self.task.proprio()}
         self._set_goal(options)
         self._zs, self._acts, self._steps = [self._encode(self.perturb(obs["pixels"]), obs["proprio"])], [], 0
