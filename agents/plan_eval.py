@@ -53,6 +53,7 @@ __all__ = ["PlanEvalConfig", "run_plan_eval"]
 log = logging.getLogger(__name__)
 
 _VELOCITY_STREAM = 0x56454C4F  # "VELO": the start velocities' own seed stream
+_SAMPLER_STREAM = 0x53414D50  # "SAMP": DINO-WM's Wall start/goal draws
 FINGERPRINT_ADDED = {"checkpoint_header": ANY, "wp_cost": "subgoal", "wp_snap": 1.0}
 """Fingerprint keys that episode logs written before them lack (resumed, then upgraded), each with the
 value a run needs to continue such a log: the options' defaults, the behaviour those logs ran with."""
@@ -127,6 +128,9 @@ class PlanEvalConfig:
     start_velocity: Literal["rest", "dinowm"] = "rest"
     """PointMaze, task-sampled starts: at rest, or moving as DINO-WM's maze sampler starts them (uniform in
     +-5.226 per axis, its velocity bound)."""
+    sampler: Literal["task", "dinowm"] = "task"
+    """Wall, task-sampled starts and goals: the task's own (anywhere in opposite rooms), or DINO-WM's
+    sample_random_init_goal_states (opposite rooms, 3.4 = 2 dot std clear of every wall and border)."""
     plan_history: bool = False
     """CEM: plan from the last num_hist observed frames and actions (slower) instead of the current frame only."""
     out: str | None = None
@@ -279,12 +283,18 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
 
 
 def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
-    """``seed -> reset options``: dataset segments, or the task's own sampler (``{}``, or a start velocity).
+    """``seed -> reset options``: dataset segments, or the task's own sampler (``{}``, or a start velocity),
+    or DINO-WM's Wall sampler (a start and a goal state).
 
     Raises:
         ValueError: ``--start-velocity dinowm`` off PointMaze or with dataset segments (their starts carry
-            the recorded velocity).
+            the recorded velocity); ``--sampler dinowm`` off Wall or with dataset segments.
     """
+    if cfg.sampler != "task":
+        if wm.task != "wall" or st.goal_source != "random":
+            raise ValueError(f"--sampler {cfg.sampler} is for Wall starts and goals from the task's sampler "
+                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
+        return lambda seed: _dinowm_wall_options(seed)
     if cfg.start_velocity != "rest":
         if wm.task != "pointmaze" or st.goal_source != "random":
             raise ValueError(f"--start-velocity {cfg.start_velocity} is for PointMaze starts from the task's sampler "
@@ -296,6 +306,15 @@ def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
     path, episodes = held_out_episodes(wm.header, cfg.dataset)
     segments = DatasetSegments(path, episodes, wm.frameskip * cfg.goal_h + 1, wm.task)
     return segments.options
+
+
+def _dinowm_wall_options(seed: int) -> dict[str, np.ndarray]:
+    """``reset`` options of DINO-WM's Wall sampler for this episode seed (its own stream)."""
+    from tcwm_gym.tasks.wall import DINOWM_MARGIN, WallTask
+
+    start, goal = WallTask.sample_start_goal(
+        np.random.default_rng(stream_seed(seed, _SAMPLER_STREAM)), margin=DINOWM_MARGIN)
+    return {"start_state": start, "goal_state": goal}
 
 
 def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
@@ -380,7 +399,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
                                                                  "strip_episodes")}
     for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
                          ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
-                         ("start_velocity", "rest")):
+                         ("start_velocity", "rest"), ("sampler", "task")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

@@ -114,6 +114,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
         base["substeps"] = args.substeps
     if getattr(args, "start_velocity", "rest") != "rest":  # moving starts are rows of their own
         base["start_velocity"] = args.start_velocity
+    if getattr(args, "sampler", "task") != "task":  # DINO-WM's Wall sampler: rows of their own
+        base["sampler"] = args.sampler
     if (recipe := recipe_of(args.wm_runs)) is not None:  # another recipe's models: rows of their own
         base["recipe"] = recipe
     if ldp_task:
@@ -154,6 +156,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
         own["substeps"] = summary["config"]["substeps"]
     if summary["config"].get("start_velocity", "rest") != "rest":
         own["start_velocity"] = summary["config"]["start_velocity"]
+    if summary["config"].get("sampler", "task") != "task":
+        own["sampler"] = summary["config"]["sampler"]
     return own
 
 
@@ -200,6 +204,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          episode_log=str(episode_rows(key, partial=True)),
                          substeps=want.get("substeps"), start_velocity=want.get("start_velocity", "rest"),
+                         sampler=want.get("sampler", "task"),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
@@ -252,7 +257,8 @@ def budget_label(want: dict[str, Any]) -> str:
     tail = f"e{want['episodes']}-r{v(want['max_replans'])}-t{v(want['max_steps'])}" + (
         f"-{want['perturb']}" if "perturb" in want else "") + (f"-m{want['recipe']}" if "recipe" in want else "") + (
         f"-ss{want['substeps']}" if "substeps" in want else "") + (
-        f"-sv{want['start_velocity']}" if "start_velocity" in want else "")
+        f"-sv{want['start_velocity']}" if "start_velocity" in want else "") + (
+        f"-sm{want['sampler']}" if "sampler" in want else "")
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
@@ -352,6 +358,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--start-velocity", choices=["rest", "dinowm"], default="rest",
                    help="PointMaze starts from the task's sampler: at rest, or moving as DINO-WM's maze sampler "
                         "starts them (uniform in +-5.226 per axis); rows of their own")
+    p.add_argument("--sampler", choices=["task", "dinowm"], default="task",
+                   help="Wall starts and goals from the task's sampler: anywhere in opposite rooms, or as DINO-WM's "
+                        "sampler draws them (3.4 = 2 dot std clear of every wall and border); rows of their own")
     p.add_argument("--perturb", choices=["none", "noise", "jitter"], default="none",
                    help="corrupt every observed frame (pixel noise sigma 0.1 / colour jitter) for the robustness rows")
     p.add_argument("--wm-runs", default="runs/bench-wm/runs",

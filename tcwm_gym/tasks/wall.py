@@ -29,7 +29,7 @@ import numpy as np
 
 from tcwm_gym.tasks.base import StepResult, Task, TaskSpec
 
-__all__ = ["WallTask", "CANVAS", "WALL_X", "DOOR_Y", "DOT_RADIUS", "MAX_SPEED"]
+__all__ = ["WallTask", "CANVAS", "WALL_X", "DOOR_Y", "DOT_RADIUS", "MAX_SPEED", "DINOWM_MARGIN"]
 
 CANVAS = 64.0
 """Side length of the square world in internal units."""
@@ -47,6 +47,10 @@ MAX_SPEED = 2.0
 """Distance travelled per step at full action."""
 SUCCESS_DISTANCE = 4.5
 """DINO-WM's success threshold (internal units)."""
+DINOWM_MARGIN = 3.4
+"""Clearance of DINO-WM's start/goal sampler: 2 x its dot std (1.7) from every surface the dot's
+centre stops at (its ``generate_random_state``: ``padding`` from the wall faces, ``border_padding``
+from the borders). Its dot is a point that stops at a face; this one stops a radius before it."""
 
 _BACKGROUND = np.array([235, 235, 235], dtype=np.float32)
 _WALL_COLOUR = np.array([60, 60, 60], dtype=np.float32)
@@ -221,6 +225,29 @@ class WallTask(Task):
         """
         room = 1 - self.room(self._pos)
         return np.concatenate([self._sample_in_room(room, rng), np.zeros(2)])
+
+    @staticmethod
+    def sample_start_goal(rng: np.random.Generator, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """A start and a goal state at rest, in opposite rooms (which room starts: a fair coin).
+
+        ``margin`` keeps both at least that far from every surface the dot's centre stops at
+        (walls and borders); :data:`DINOWM_MARGIN` gives DINO-WM's sampler, 0 the whole room as
+        :meth:`reset` and :meth:`sample_goal` draw. Does not change the task.
+
+        Raises:
+            ValueError: a negative margin, or one that leaves no room to sample in.
+        """
+        m = float(margin)
+        width = min(hi - lo for lo, hi in _ROOM_X)
+        if not 0.0 <= m < width / 2:
+            raise ValueError(f"wall: margin must be in [0, {width / 2:g}) units, got {margin}")
+        room = int(rng.integers(2))
+        states = []
+        for r in (room, 1 - room):
+            x_lo, x_hi = _ROOM_X[r]
+            xy = np.array([rng.uniform(x_lo + m, x_hi - m), rng.uniform(_LO + m, _HI - m)])
+            states.append(np.concatenate([xy, np.zeros(2)]))
+        return states[0], states[1]
 
     def is_success(self, goal: np.ndarray | None = None) -> bool:
         if goal is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -303,22 +304,65 @@ def test_substeps_follow_the_models_data_and_others_are_for_the_simulator_planne
                                      out=str(tmp_path / "r")), progress=False)
 
 
-def test_start_velocity_draws_dinowm_maze_starts_from_its_own_stream(tmp_path, wall_checkpoint):
+def _sampler_draws(cfg: PlanEvalConfig, task: str) -> tuple[Any, list[dict[str, Any]]]:
+    """The reset options of episodes 99..148 under ``cfg``'s goal sampler for a model of ``task``."""
     from types import SimpleNamespace
 
-    from agents.plan_eval import _fingerprint, _goal_options
-    from agents.protocols import DINOWM_MAZE_VELOCITY, resolve_protocol
+    from agents.plan_eval import _goal_options
+    from agents.protocols import resolve_protocol
+
+    draw = _goal_options(cfg, resolve_protocol(cfg, task, 5, 100), SimpleNamespace(task=task, header={}))
+    return draw, [draw(seed) for seed in range(99, 149)]
+
+
+def test_dinowm_sampler_draws_wall_starts_and_goals_with_its_clearance(tmp_path, wall_checkpoint, monkeypatch):
+    from agents.plan_eval import _fingerprint
+    from tcwm_gym.tasks.wall import DINOWM_MARGIN, WallTask
 
     ckpt, _ = wall_checkpoint
-    maze = SimpleNamespace(task="pointmaze", header={})
+    cfg = PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm", sampler="dinowm")
+    draw, opts = _sampler_draws(cfg, "wall")
+    assert all(set(o) == {"start_state", "goal_state"} for o in opts)
+    for o in opts:
+        assert WallTask.room(o["start_state"]) != WallTask.room(o["goal_state"])
+        assert abs(o["goal_state"][0] - 32.0) >= 3.5 + DINOWM_MARGIN
+    np.testing.assert_array_equal(draw(99)["goal_state"], opts[0]["goal_state"])  # deterministic per seed
+    assert len({tuple(o["start_state"]) for o in opts}) == 50
+    assert "sampler" not in _fingerprint(PlanEvalConfig(checkpoint=str(ckpt)))  # old logs still resume
+    assert _fingerprint(cfg)["sampler"] == "dinowm"
+    with pytest.raises(ValueError, match="for Wall starts"):
+        _sampler_draws(cfg, "pointmaze")
+    # end to end: the run resets its env with the sampler's start and goal, and the env starts there
+    from tcwm_gym.envs.planning_env import TCWMPlanningEnv
+
+    seen, real_reset = [], TCWMPlanningEnv.reset
+
+    def reset(self, **kw):
+        out = real_reset(self, **kw)
+        seen.append((kw.get("options"), self.task.get_state().copy()))
+        return out
+
+    monkeypatch.setattr(TCWMPlanningEnv, "reset", reset)
+    out = run_plan_eval(PlanEvalConfig(checkpoint=str(ckpt), planner="random", protocol="dinowm", sampler="dinowm",
+                                       max_replans=1, episodes=1, out=str(tmp_path / "r")), progress=False)
+    assert out["episodes"] == 1 and out["config"]["sampler"] == "dinowm"
+    options, state = seen[-1]
+    np.testing.assert_array_equal(options["goal_state"], opts[0]["goal_state"])
+    np.testing.assert_allclose(state, opts[0]["start_state"])
+
+
+def test_start_velocity_draws_dinowm_maze_starts_from_its_own_stream(tmp_path, wall_checkpoint):
+    from agents.plan_eval import _fingerprint
+    from agents.protocols import DINOWM_MAZE_VELOCITY
+
+    ckpt, _ = wall_checkpoint
     moving = PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm", start_velocity="dinowm")
-    st = resolve_protocol(moving, "pointmaze", 5, 100)
-    draw = _goal_options(moving, st, maze)
-    v = np.stack([draw(seed)["start_velocity"] for seed in range(99, 149)])
+    draw, opts = _sampler_draws(moving, "pointmaze")
+    v = np.stack([o["start_velocity"] for o in opts])
     assert v.shape == (50, 2) and np.all(np.abs(v) <= DINOWM_MAZE_VELOCITY)
     assert v.std() > 2.0  # spread over the bound, not at rest
     np.testing.assert_array_equal(draw(99)["start_velocity"], v[0])  # deterministic per episode seed
-    assert _goal_options(PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm"), st, maze)(99) == {}
+    assert _sampler_draws(PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm"), "pointmaze")[1][0] == {}
     assert "start_velocity" not in _fingerprint(PlanEvalConfig(checkpoint=str(ckpt)))  # old logs still resume
     assert _fingerprint(moving)["start_velocity"] == "dinowm"
     with pytest.raises(ValueError, match="PointMaze starts"):  # the wall checkpoint's task

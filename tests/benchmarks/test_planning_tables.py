@@ -389,11 +389,13 @@ def test_substeps_are_rows_of_their_own_and_refused_for_model_planners(results, 
     assert "only the oracle and random rows" in capsys.readouterr().err
 
 
-def test_moving_maze_starts_are_rows_of_their_own(wm_runs):
+@pytest.mark.parametrize("flag, key, suffix", [("--start-velocity", "start_velocity", "-svdinowm"),  # moving maze starts
+                                               ("--sampler", "sampler", "-smdinowm")])  # DINO-WM's Wall sampler
+def test_dinowm_samplers_are_rows_of_their_own(wm_runs, flag, key, suffix):
     clean = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
-    moving = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--start-velocity", "dinowm"])
-    assert "start_velocity" not in planning.requested(clean, "dinowm", False)  # the default keeps its ids
-    want = planning.requested(moving, "dinowm", False)
-    assert want["start_velocity"] == "dinowm"
+    other = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), flag, "dinowm"])
+    assert key not in planning.requested(clean, "dinowm", False)  # the default keeps its ids
+    want = planning.requested(other, "dinowm", False)
+    assert want[key] == "dinowm"
     assert planning.settings_id(want) != planning.settings_id(planning.requested(clean, "dinowm", False))
-    assert planning.budget_label(want).endswith("-svdinowm")
+    assert planning.budget_label(want).endswith(suffix)

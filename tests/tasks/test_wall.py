@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from tcwm_gym.tasks import make_task, task_spec
-from tcwm_gym.tasks.wall import DOOR_Y, DOT_RADIUS, MAX_SPEED, WALL_HALF_WIDTH, WALL_X, WallTask
+from tcwm_gym.tasks.wall import (BORDER, CANVAS, DINOWM_MARGIN, DOOR_Y, DOT_RADIUS, MAX_SPEED, WALL_HALF_WIDTH, WALL_X,
+                                 WallTask)
 
 LEFT_FACE = WALL_X - WALL_HALF_WIDTH - DOT_RADIUS  # where the dot's centre stops, left of the wall
 DOOR_CENTRE = (DOOR_Y[0] + DOOR_Y[1]) / 2
@@ -162,6 +163,29 @@ def test_sample_goal_is_in_the_opposite_room():
         np.testing.assert_array_equal(t.get_state(), before)  # sampling changes nothing
         g = t.sample_goal(np.random.default_rng(seed))
         np.testing.assert_array_equal(g, t.sample_goal(np.random.default_rng(seed)))
+
+
+def test_sample_start_goal_keeps_dinowm_clearance_in_opposite_rooms():
+    rng = np.random.default_rng(0)
+    pairs = [WallTask.sample_start_goal(rng, margin=DINOWM_MARGIN) for _ in range(400)]
+    lo, hi = BORDER + DOT_RADIUS + DINOWM_MARGIN, CANVAS - BORDER - DOT_RADIUS - DINOWM_MARGIN
+    for start, goal in pairs:
+        assert start.shape == goal.shape == (4,) and not start[2:].any() and not goal[2:].any()
+        assert WallTask.room(start) != WallTask.room(goal)
+        for s in (start, goal):
+            assert lo <= s[0] <= hi and lo <= s[1] <= hi
+            assert abs(s[0] - WALL_X) >= WALL_HALF_WIDTH + DOT_RADIUS + DINOWM_MARGIN  # clear of the wall
+    starts = np.array([p[0] for p in pairs])
+    assert {WallTask.room(s) for s in starts} == {0, 1}  # either room starts
+    xs = starts[:, 0][starts[:, 0] < WALL_X]  # the clearance binds: no start nearer the wall than it
+    assert xs.max() > LEFT_FACE - DINOWM_MARGIN - 0.5
+    whole = np.array([WallTask.sample_start_goal(rng)[0] for _ in range(400)])
+    assert np.abs(whole[:, 0] - WALL_X).min() < WALL_HALF_WIDTH + DOT_RADIUS + DINOWM_MARGIN  # margin 0: whole room
+    a = WallTask.sample_start_goal(np.random.default_rng(5), margin=DINOWM_MARGIN)
+    b = WallTask.sample_start_goal(np.random.default_rng(5), margin=DINOWM_MARGIN)
+    np.testing.assert_array_equal(np.stack(a), np.stack(b))
+    with pytest.raises(ValueError, match="margin"):
+        WallTask.sample_start_goal(rng, margin=20.0)
 
 
 def test_reset_starts_in_both_rooms():
