@@ -44,16 +44,13 @@ from tqdm.auto import tqdm
 from agents.common import stream_seed, wilson_interval
 from agents.episode_log import ANY, EpisodeLog
 from agents.episode_stats import ReachStats
-from agents.protocols import (DINOWM_MAZE_VELOCITY, DatasetSegments, ProtocolSettings, SimulatorCheck,
-                              held_out_episodes, resolve_protocol)
+from agents.protocols import ProtocolSettings, SimulatorCheck, episode_options, resolve_protocol
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
 __all__ = ["PlanEvalConfig", "run_plan_eval"]
 
 log = logging.getLogger(__name__)
 
-_VELOCITY_STREAM = 0x56454C4F  # "VELO": the start velocities' own seed stream
-_SAMPLER_STREAM = 0x53414D50  # "SAMP": DINO-WM's Wall start/goal draws
 FINGERPRINT_ADDED = {"checkpoint_header": ANY, "wp_cost": "subgoal", "wp_snap": 1.0}
 """Fingerprint keys that episode logs written before them lack (resumed, then upgraded), each with the
 value a run needs to continue such a log: the options' defaults, the behaviour those logs ran with."""
@@ -282,41 +279,6 @@ def _episode(env: Any, agent: Any, cfg: PlanEvalConfig, st: ProtocolSettings, se
             **({} if stats is None else stats.result()), "frames": frames, "goal_frame": goal_frame}
 
 
-def _goal_options(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any) -> Any:
-    """``seed -> reset options``: dataset segments, or the task's own sampler (``{}``, or a start velocity),
-    or DINO-WM's Wall sampler (a start and a goal state).
-
-    Raises:
-        ValueError: ``--start-velocity dinowm`` off PointMaze or with dataset segments (their starts carry
-            the recorded velocity); ``--sampler dinowm`` off Wall or with dataset segments.
-    """
-    if cfg.sampler != "task":
-        if wm.task != "wall" or st.goal_source != "random":
-            raise ValueError(f"--sampler {cfg.sampler} is for Wall starts and goals from the task's sampler "
-                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
-        return lambda seed: _dinowm_wall_options(seed)
-    if cfg.start_velocity != "rest":
-        if wm.task != "pointmaze" or st.goal_source != "random":
-            raise ValueError(f"--start-velocity {cfg.start_velocity} is for PointMaze starts from the task's sampler "
-                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
-        return lambda seed: {"start_velocity": np.random.default_rng(stream_seed(seed, _VELOCITY_STREAM)).uniform(
-            -DINOWM_MAZE_VELOCITY, DINOWM_MAZE_VELOCITY, 2)}
-    if st.goal_source == "random":
-        return lambda seed: {}
-    path, episodes = held_out_episodes(wm.header, cfg.dataset)
-    segments = DatasetSegments(path, episodes, wm.frameskip * cfg.goal_h + 1, wm.task)
-    return segments.options
-
-
-def _dinowm_wall_options(seed: int) -> dict[str, np.ndarray]:
-    """``reset`` options of DINO-WM's Wall sampler for this episode seed (its own stream)."""
-    from tcwm_gym.tasks.wall import DINOWM_MARGIN, WallTask
-
-    start, goal = WallTask.sample_start_goal(
-        np.random.default_rng(stream_seed(seed, _SAMPLER_STREAM)), margin=DINOWM_MARGIN)
-    return {"start_state": start, "goal_state": goal}
-
-
 def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     """Run the protocol; returns the summary (also written to ``summary.json``)."""
     import torch
@@ -332,7 +294,7 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     suffix = "" if cfg.perturb == "none" else f"-{cfg.perturb}"
     out = Path(cfg.out or Path(cfg.checkpoint).parent / f"plan-{st.protocol}-{cfg.planner}{suffix}")
     out.mkdir(parents=True, exist_ok=True)
-    goal_options = _goal_options(cfg, st, wm)
+    goal_options = episode_options(cfg, st, wm)
     task_kwargs = _task_options(cfg, wm)
     env = TCWMPlanningEnv(wm.task, wm, max_episode_steps=st.max_steps, perturb=cfg.perturb, **task_kwargs)
     agent = _make_agent(cfg, st, wm, env, run_seed)

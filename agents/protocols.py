@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 import numpy as np
 
@@ -42,7 +42,8 @@ from agents.common import split_frameskip, stream_seed
 from agents.oracle import replay, restored_state
 
 __all__ = ["Protocol", "GoalSource", "ProtocolSettings", "resolve_protocol", "DatasetSegments", "held_out_episodes",
-           "SimulatorCheck", "DINOWM", "STRICT", "GOAL_H", "DINOWM_MAZE_VELOCITY"]
+           "SimulatorCheck", "DINOWM", "STRICT", "GOAL_H", "DINOWM_MAZE_VELOCITY", "episode_options",
+           "dinowm_wall_options"]
 
 Protocol = Literal["strict", "dinowm"]
 GoalSource = Literal["random", "dataset"]
@@ -59,6 +60,8 @@ DINOWM_MAZE_VELOCITY = 5.2262554
 STRICT = {"horizon": 5, "samples": 300, "topk": 30, "iterations": 10, "execute": 5, "alpha_proprio": 0.0,
           "max_replans": 50, "min_std": 0.05}
 _SEGMENT_STREAM = 0x5345474D  # "SEGM": the dataset segment draw's own seed stream
+_VELOCITY_STREAM = 0x56454C4F  # "VELO": the start velocities' own seed stream
+_SAMPLER_STREAM = 0x53414D50  # "SAMP": DINO-WM's Wall start/goal draws
 
 
 @dataclass(frozen=True)
@@ -221,3 +224,48 @@ class SimulatorCheck:
         with restored_state(self.env.task):
             replay(self.env.task, split_frameskip(mean, self.frameskip))
             return bool(self.env.task.is_success(goal))
+
+
+def episode_options(cfg: Any, st: ProtocolSettings, wm: Any) -> Callable[[int], dict[str, Any]]:
+    """``seed -> reset options`` of the plan's episodes: dataset segments, the task's own sampler (``{}``,
+    or a DINO-WM start velocity on PointMaze), or DINO-WM's Wall sampler (a start and a goal state).
+
+    Args:
+        cfg: the plan options (``sampler``, ``start_velocity``, ``dataset``, ``goal_h``).
+        st: the resolved protocol (its goal source).
+        wm: the world model (``task``, ``header``, ``frameskip``).
+
+    Raises:
+        ValueError: ``--start-velocity dinowm`` off PointMaze, ``--sampler dinowm`` off Wall, either with
+            dataset segments (their starts are the recorded states), or both at once.
+    """
+    if cfg.sampler != "task" and cfg.start_velocity != "rest":
+        raise ValueError("--sampler and --start-velocity draw starts for different tasks (Wall, PointMaze); "
+                         "pass one of them")
+    if cfg.sampler != "task":
+        if wm.task != "wall" or st.goal_source != "random":
+            raise ValueError(f"--sampler {cfg.sampler} is for Wall starts and goals from the task's sampler "
+                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
+        return dinowm_wall_options
+    if cfg.start_velocity != "rest":
+        if wm.task != "pointmaze" or st.goal_source != "random":
+            raise ValueError(f"--start-velocity {cfg.start_velocity} is for PointMaze starts from the task's sampler "
+                             f"(goal source random); got {wm.task} with goal source {st.goal_source}")
+        return lambda seed: {"start_velocity": np.random.default_rng(stream_seed(seed, _VELOCITY_STREAM)).uniform(
+            -DINOWM_MAZE_VELOCITY, DINOWM_MAZE_VELOCITY, 2)}
+    if st.goal_source == "random":
+        return lambda seed: {}
+    path, episodes = held_out_episodes(wm.header, cfg.dataset)
+    segments = DatasetSegments(path, episodes, wm.frameskip * cfg.goal_h + 1, wm.task)
+    return segments.options
+
+
+def dinowm_wall_options(seed: int) -> dict[str, np.ndarray]:
+    """``reset`` options ``{"start_state", "goal_state"}`` of DINO-WM's Wall sampler for this episode seed
+    (its ``sample_random_init_goal_states``: opposite rooms, :data:`~tcwm_gym.tasks.wall.DINOWM_MARGIN`
+    clear of every wall and border), drawn from its own seed stream."""
+    from tcwm_gym.tasks.wall import DINOWM_MARGIN, WallTask
+
+    start, goal = WallTask.sample_start_goal(np.random.default_rng(stream_seed(seed, _SAMPLER_STREAM)),
+                                             margin=DINOWM_MARGIN)
+    return {"start_state": start, "goal_state": goal}

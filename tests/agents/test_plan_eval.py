@@ -308,10 +308,9 @@ def _sampler_draws(cfg: PlanEvalConfig, task: str) -> tuple[Any, list[dict[str, 
     """The reset options of episodes 99..148 under ``cfg``'s goal sampler for a model of ``task``."""
     from types import SimpleNamespace
 
-    from agents.plan_eval import _goal_options
-    from agents.protocols import resolve_protocol
+    from agents.protocols import episode_options, resolve_protocol
 
-    draw = _goal_options(cfg, resolve_protocol(cfg, task, 5, 100), SimpleNamespace(task=task, header={}))
+    draw = episode_options(cfg, resolve_protocol(cfg, task, 5, 100), SimpleNamespace(task=task, header={}))
     return draw, [draw(seed) for seed in range(99, 149)]
 
 
@@ -332,6 +331,9 @@ def test_dinowm_sampler_draws_wall_starts_and_goals_with_its_clearance(tmp_path,
     assert _fingerprint(cfg)["sampler"] == "dinowm"
     with pytest.raises(ValueError, match="for Wall starts"):
         _sampler_draws(cfg, "pointmaze")
+    with pytest.raises(ValueError, match="pass one of them"):
+        _sampler_draws(PlanEvalConfig(checkpoint=str(ckpt), protocol="dinowm", sampler="dinowm",
+                                      start_velocity="dinowm"), "wall")
     # end to end: the run resets its env with the sampler's start and goal, and the env starts there
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
 
