@@ -7,7 +7,10 @@
   ``frameskip * goal_h + 1`` env steps (DINO-WM's ``dset``; the start is the segment's first
   state), ``--goal-source random`` the task's own start/goal sampler (DINO-WM's
   ``random_state``: Wall the other room, PointMaze any free cell). Default per task as in
-  DINO-WM's configs: ``random`` for Wall and PointMaze, ``dataset`` elsewhere (Push-T);
+  DINO-WM's configs: ``random`` for Wall and PointMaze, ``dataset`` elsewhere (Push-T).
+  DINO-WM's own samplers differ from the tasks' in two details, each an option of its own
+  (:func:`episode_options`): its maze starts move (``--start-velocity dinowm``) and its Wall
+  starts and goals keep 2 dot std clear of the walls and borders (``--sampler dinowm``);
 * planner: horizon = ``goal_h`` = 5, CEM 300 samples x 10 iterations (30 for Push-T), top 30,
   sigma_0 = 1 data std, no std floor, alpha_proprio 1 on Wall and Push-T and 0 elsewhere;
 * MPC: the whole plan is executed (``execute = horizon``), success is tested on the state
