@@ -242,12 +242,8 @@ class WallTask(Task):
         if not 0.0 <= m < width / 2:
             raise ValueError(f"wall: margin must be in [0, {width / 2:g}) units, got {margin}")
         room = int(rng.integers(2))
-        states = []
-        for r in (room, 1 - room):
-            x_lo, x_hi = _ROOM_X[r]
-            xy = np.array([rng.uniform(x_lo + m, x_hi - m), rng.uniform(_LO + m, _HI - m)])
-            states.append(np.concatenate([xy, np.zeros(2)]))
-        return states[0], states[1]
+        start, goal = (np.concatenate([WallTask._sample_in_room(r, rng, m), np.zeros(2)]) for r in (room, 1 - room))
+        return start, goal
 
     def is_success(self, goal: np.ndarray | None = None) -> bool:
         if goal is None:
@@ -264,9 +260,9 @@ class WallTask(Task):
         return int(xy[0] > WALL_X)
 
     @staticmethod
-    def _sample_in_room(room: int, rng: np.random.Generator) -> np.ndarray:
+    def _sample_in_room(room: int, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         x_lo, x_hi = _ROOM_X[room]
-        return np.array([rng.uniform(x_lo, x_hi), rng.uniform(_LO, _HI)])
+        return np.array([rng.uniform(x_lo + margin, x_hi - margin), rng.uniform(_LO + margin, _HI - margin)])
 
     @staticmethod
     def _check_goal(goal: np.ndarray) -> np.ndarray:
