@@ -100,6 +100,11 @@ def model_identity(ckpt: Path) -> dict[str, Any]:
             "wm_id": header_digest(head)}
 
 
+OWN_ROWS = {"substeps": None, "start_velocity": "rest", "sampler": "task"}
+"""Plan options whose non-default values make rows of their own (absent at the default: older rows keep
+their ids)."""
+
+
 def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str | None = None) -> dict[str, Any]:
     """What the rows of one (task, protocol) ask for (``None`` = the protocol's value).
 
@@ -110,12 +115,9 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
-    if getattr(args, "substeps", None) is not None:  # likewise: a faster maze is rows of its own
-        base["substeps"] = args.substeps
-    if getattr(args, "start_velocity", "rest") != "rest":  # moving starts are rows of their own
-        base["start_velocity"] = args.start_velocity
-    if getattr(args, "sampler", "task") != "task":  # DINO-WM's Wall sampler: rows of their own
-        base["sampler"] = args.sampler
+    for key, default in OWN_ROWS.items():  # likewise: a faster maze, moving starts, DINO-WM's Wall sampler
+        if getattr(args, key, default) != default:
+            base[key] = getattr(args, key)
     if (recipe := recipe_of(args.wm_runs)) is not None:  # another recipe's models: rows of their own
         base["recipe"] = recipe
     if ldp_task:
@@ -152,12 +154,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
                 own.update(wp_cost=wp["cost"], wp_snap=wp["snap"])
                 del own["wp_lookahead"]
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
-    if summary["config"].get("substeps") is not None:
-        own["substeps"] = summary["config"]["substeps"]
-    if summary["config"].get("start_velocity", "rest") != "rest":
-        own["start_velocity"] = summary["config"]["start_velocity"]
-    if summary["config"].get("sampler", "task") != "task":
-        own["sampler"] = summary["config"]["sampler"]
+    cfg = summary["config"]
+    own.update({k: cfg[k] for k, default in OWN_ROWS.items() if cfg.get(k, default) != default})
     return own
 
 
