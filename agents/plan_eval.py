@@ -122,6 +122,9 @@ class PlanEvalConfig:
     substeps: int | None = None
     """PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze); None: as the model's data. Another value than
     the data's is for the oracle and random actions only."""
+    contact: Literal["slide", "dinowm"] | None = None
+    """Wall: how a step that meets a wall ends (slide, or dinowm: DINO-WM's stop-and-push-back rule); None: as
+    the model's data. Another rule than the data's is for the oracle and random actions only."""
     start_velocity: Literal["rest", "dinowm"] = "rest"
     """PointMaze, task-sampled starts: at rest, or moving as DINO-WM's maze sampler starts them (uniform in
     +-5.226 per axis, its velocity bound)."""
@@ -336,22 +339,33 @@ def run_plan_eval(cfg: PlanEvalConfig, progress: bool = True) -> dict[str, Any]:
     return summary
 
 
+# Simulator options a plan may set on the evaluation env: option -> (task, value of data recorded without it, what).
+SIM_OPTIONS: dict[str, tuple[str, Any, str]] = {
+    "substeps": ("pointmaze", 1, "PointMaze option (DINO-WM's maze steps MuJoCo 5 times)"),
+    "contact": ("wall", "slide", "Wall option (DINO-WM's DotWall stops and pushes back at walls)"),
+}
+
+
 def _task_options(cfg: PlanEvalConfig, wm: Any) -> dict[str, Any]:
-    """Task options of the evaluation env: the model's data's, with ``--substeps`` if given.
+    """Task options of the evaluation env: the model's data's, with ``--substeps`` / ``--contact`` if given.
 
     Raises:
-        ValueError: ``--substeps`` on a task without it, or unlike the data's for a planner that uses the model.
+        ValueError: an option on a task without it, or unlike the data's for a planner that uses the model.
     """
-    recorded = wm.task_options
-    if cfg.substeps is None:
-        return recorded
-    if wm.task != "pointmaze":
-        raise ValueError(f"--substeps is a PointMaze option (DINO-WM's maze steps MuJoCo 5 times); {wm.task} has none")
-    data = int(recorded.get("substeps", 1))
-    if cfg.substeps != data and cfg.planner not in ("oracle", "random"):
-        raise ValueError(f"--substeps {cfg.substeps} steps the simulator unlike the model's data ({data}); "
-                         "use it with --planner oracle or random, or train a model on data collected with it")
-    return {**recorded, "substeps": cfg.substeps}
+    options = wm.task_options
+    for key, (task, default, what) in SIM_OPTIONS.items():
+        value = getattr(cfg, key)
+        if value is None:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if wm.task != task:
+            raise ValueError(f"{flag} is a {what}; {wm.task} has none")
+        data = type(default)(options.get(key, default))
+        if value != data and cfg.planner not in ("oracle", "random"):
+            raise ValueError(f"{flag} {value} runs the simulator unlike the model's data ({data}); "
+                             "use it with --planner oracle or random, or train a model on data collected with it")
+        options = {**options, key: value}
+    return options
 
 
 def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
@@ -361,7 +375,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
                                                                  "strip_episodes")}
     for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
                          ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
-                         ("start_velocity", "rest"), ("sampler", "task")):
+                         ("contact", None), ("start_velocity", "rest"), ("sampler", "task")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

@@ -100,7 +100,7 @@ def model_identity(ckpt: Path) -> dict[str, Any]:
             "wm_id": header_digest(head)}
 
 
-OWN_ROWS = {"substeps": None, "start_velocity": "rest", "sampler": "task"}
+OWN_ROWS = {"substeps": None, "contact": None, "start_velocity": "rest", "sampler": "task"}
 """Plan options whose non-default values make rows of their own (absent at the default: older rows keep
 their ids)."""
 
@@ -115,7 +115,7 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
-    for key, default in OWN_ROWS.items():  # likewise: a faster maze, moving starts, DINO-WM's Wall sampler
+    for key, default in OWN_ROWS.items():  # likewise: DINO-WM's maze steps, wall contact, starts, sampler
         if getattr(args, key, default) != default:
             base[key] = getattr(args, key)
     if (recipe := recipe_of(args.wm_runs)) is not None:  # another recipe's models: rows of their own
@@ -201,8 +201,8 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          wp_lookahead=args.wp_lookahead, wp_cost=args.wp_cost, wp_snap=args.wp_snap,
                          out=str(ckpt.parent / f"plan-{protocol}-{name}-{sid}"),
                          episode_log=str(episode_rows(key, partial=True)),
-                         substeps=want.get("substeps"), start_velocity=want.get("start_velocity", "rest"),
-                         sampler=want.get("sampler", "task"),
+                         substeps=want.get("substeps"), contact=want.get("contact"),
+                         start_velocity=want.get("start_velocity", "rest"), sampler=want.get("sampler", "task"),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
@@ -255,6 +255,7 @@ def budget_label(want: dict[str, Any]) -> str:
     tail = f"e{want['episodes']}-r{v(want['max_replans'])}-t{v(want['max_steps'])}" + (
         f"-{want['perturb']}" if "perturb" in want else "") + (f"-m{want['recipe']}" if "recipe" in want else "") + (
         f"-ss{want['substeps']}" if "substeps" in want else "") + (
+        f"-ct{want['contact']}" if "contact" in want else "") + (
         f"-sv{want['start_velocity']}" if "start_velocity" in want else "") + (
         f"-sm{want['sampler']}" if "sampler" in want else "")
     if "ldp" in want:
@@ -353,6 +354,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--substeps", type=int, default=None,
                    help="PointMaze: MuJoCo steps per env step (5 = DINO-WM's maze, 5x the reach per plan; default: "
                         "as the models' data); oracle and random rows only")
+    p.add_argument("--contact", choices=["slide", "dinowm"], default=None,
+                   help="Wall: how a step that meets a wall ends (dinowm: DINO-WM's stop-and-push-back rule; default: "
+                        "as the models' data); oracle and random rows only")
     p.add_argument("--start-velocity", choices=["rest", "dinowm"], default="rest",
                    help="PointMaze starts from the task's sampler: at rest, or moving as DINO-WM's maze sampler "
                         "starts them (uniform in +-5.226 per axis); rows of their own")
@@ -381,9 +385,10 @@ def main(argv: list[str] | None = None) -> None:
 
     p = parser()
     args = p.parse_args(argv)
-    if args.substeps is not None and (args.methods or args.ldp_tasks or args.time_plans):
-        p.error(f"--substeps {args.substeps} runs the simulator faster than the models' data: only the oracle and "
-                "random rows are meaningful; pass --methods with no values and no --ldp-tasks")
+    for flag, value in (("--substeps", args.substeps), ("--contact", args.contact)):
+        if value is not None and (args.methods or args.ldp_tasks or args.time_plans):
+            p.error(f"{flag} {value} runs the simulator unlike the models' data: only the oracle and "
+                    "random rows are meaningful; pass --methods with no values and no --ldp-tasks")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.time_plans:
         from benchmarks.planning_timing import run_timing

@@ -123,6 +123,9 @@ class WallTask(Task):
 
     Args:
         image_size: side length of the rendered square frame in pixels.
+        contact: how a step that meets a wall ends: ``slide`` (exact disc collisions, sliding along
+            the face; the shipped data's) or ``dinowm`` (DINO-WM's stop-and-push-back rule,
+            :mod:`tcwm_gym.tasks.wall_contact`). Data, models and plans must agree on it.
     """
 
     spec = TaskSpec(
@@ -148,10 +151,18 @@ class WallTask(Task):
         source="tcwm-gym numpy DotWall (after DINO-WM wall, fixed wall and door)",
     )
 
-    def __init__(self, image_size: int = 128) -> None:
+    def __init__(self, image_size: int = 128, contact: str = "slide") -> None:
+        from tcwm_gym.tasks.wall_contact import CONTACTS, dinowm_move  # imports this module's geometry
+
         if image_size < 16:
             raise ValueError(f"image_size must be >= 16, got {image_size}")
-        self.spec = replace(type(self).spec, image_size=image_size)
+        if contact not in CONTACTS:
+            raise ValueError(f"wall: contact must be one of {CONTACTS} (slide = this task's, dinowm = "
+                             f"DINO-WM's DotWall), got {contact!r}")
+        self.contact = contact
+        self._move = _move if contact == "slide" else dinowm_move
+        source = type(self).spec.source + ("" if contact == "slide" else ", DINO-WM's contact rule")
+        self.spec = replace(type(self).spec, image_size=image_size, source=source)
         self._rng = np.random.default_rng()
         self._pos = np.array([16.0, 32.0])
         self._vel = np.zeros(2)
@@ -168,7 +179,7 @@ class WallTask(Task):
 
     def step(self, action: np.ndarray) -> StepResult:
         a = self.check_action(action)
-        new = _move(self._pos, a * MAX_SPEED)
+        new = self._move(self._pos, a * MAX_SPEED)
         self._vel = new - self._pos
         self._pos = new
         reward = 0.0

@@ -304,6 +304,37 @@ def test_substeps_follow_the_models_data_and_others_are_for_the_simulator_planne
                                      out=str(tmp_path / "r")), progress=False)
 
 
+def test_wall_contact_follows_the_models_data_and_dinowm_is_for_the_simulator_planners(tmp_path, wall_checkpoint):
+    from types import SimpleNamespace
+
+    from agents.plan_eval import _fingerprint, _task_options
+
+    ckpt, _ = wall_checkpoint
+    wall = SimpleNamespace(task="wall", task_options={})
+
+    def cfg(planner, contact=None):
+        return PlanEvalConfig(checkpoint=str(ckpt), planner=planner, contact=contact)
+
+    assert _task_options(cfg("cem"), wall) == {} and _task_options(cfg("cem", "slide"), wall) == {"contact": "slide"}
+    assert _task_options(cfg("oracle", "dinowm"), wall) == {"contact": "dinowm"}
+    with pytest.raises(ValueError, match="unlike the model's data"):
+        _task_options(cfg("cem", "dinowm"), wall)
+    with pytest.raises(ValueError, match="Wall option"):
+        _task_options(cfg("oracle", "dinowm"), SimpleNamespace(task="pointmaze", task_options={}))
+    assert "contact" not in _fingerprint(cfg("random")) and _fingerprint(cfg("random", "dinowm"))["contact"] == "dinowm"
+    # End to end: the plan's env is built with the rule, and the run records it.
+    from tcwm_gym.envs.planning_env import TCWMPlanningEnv
+    from tcwm_gym.world_model import load_world_model
+
+    wm = load_world_model(ckpt)
+    env = TCWMPlanningEnv("wall", wm, **_task_options(cfg("oracle", "dinowm"), wm))
+    assert env.task.contact == "dinowm" and "DINO-WM's contact rule" in env.task.spec.source
+    env.close()
+    s = run_plan_eval(PlanEvalConfig(checkpoint=str(ckpt), planner="random", contact="dinowm", episodes=1,
+                                     out=str(tmp_path / "r"), strip_episodes=0), progress=False)
+    assert s["config"]["contact"] == "dinowm" and s["episodes"] == 1
+
+
 def _sampler_draws(cfg: PlanEvalConfig, task: str) -> tuple[Any, list[dict[str, Any]]]:
     """The reset options of episodes 99..148 under ``cfg``'s goal sampler for a model of ``task``."""
     from types import SimpleNamespace

@@ -376,16 +376,19 @@ def test_rerun_evaluates_a_kept_row_again_and_replaces_it(results, wm_runs):
     assert common.kept_row("planning", key)["successes"] == first["successes"]
 
 
-def test_substeps_are_rows_of_their_own_and_refused_for_model_planners(results, wm_runs, capsys):
+@pytest.mark.parametrize("flag, value, key, suffix", [("--substeps", "5", "substeps", "-ss5"),  # DINO-WM's maze
+                                                      ("--contact", "dinowm", "contact", "-ctdinowm")])  # its wall
+def test_simulator_options_are_rows_of_their_own_and_refused_for_model_planners(results, wm_runs, capsys,
+                                                                                flag, value, key, suffix):
     clean = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
-    fast = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--substeps", "5"])
-    assert "substeps" not in planning.requested(clean, "dinowm", False)  # the default keeps its ids
-    want = planning.requested(fast, "dinowm", False)
-    assert want["substeps"] == 5 and planning.settings_id(want) != \
+    other = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), flag, value])
+    assert key not in planning.requested(clean, "dinowm", False)  # the default keeps its ids
+    want = planning.requested(other, "dinowm", False)
+    assert str(want[key]) == value and planning.settings_id(want) != \
         planning.settings_id(planning.requested(clean, "dinowm", False))
-    assert planning.budget_label(want).endswith("-ss5")
-    with pytest.raises(SystemExit):  # the models were trained at 1 substep: only oracle / random rows
-        planning.main([*TINY, "--wm-runs", str(wm_runs), "--substeps", "5", "--methods", "tcwm"])
+    assert planning.budget_label(want).endswith(suffix)
+    with pytest.raises(SystemExit):  # the models' data ran the other simulator: only oracle / random rows
+        planning.main([*TINY, "--wm-runs", str(wm_runs), flag, value, "--methods", "tcwm"])
     assert "only the oracle and random rows" in capsys.readouterr().err
 
 
