@@ -1,4 +1,4 @@
-"""DINO-WM's wall contact rule (``WallTask(contact="dinowm")``): stop at the crossing, fixed push-back."""
+"""DINO-WM's wall contact rule (``tcwm_gym/tasks/wall_contact.py``, ``WallTask(contact="dinowm")``): stop, push back."""
 
 import numpy as np
 import pytest
