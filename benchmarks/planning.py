@@ -302,7 +302,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", nargs="*", default=MODELS,
                    help="world models planned through: run folders <wm-runs>/<task>/<method>-s<seed> "
                         "(tcwm, dinowm, or any other variant trained there, e.g. an ablation)")
-    p.add_argument("--baselines", nargs="*", choices=list(BASELINES), default=list(BASELINES))
+    p.add_argument("--baselines", nargs="*", choices=list(BASELINES), default=list(BASELINES),
+                   help="planner baselines run beside the models (default: all; the flag with no values: none)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
     p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds 99 + k)")
     for name in ("samples", "topk", "iterations", "max-replans", "max-steps"):
