@@ -386,9 +386,11 @@ def main(argv: list[str] | None = None) -> None:
 
     p = parser()
     args = p.parse_args(argv)
-    for flag, value in (("--substeps", args.substeps), ("--contact", args.contact)):
-        if value is not None and (args.methods or args.ldp_tasks or args.time_plans):
-            p.error(f"{flag} {value} runs the simulator unlike the models' data: only the oracle and "
+    from agents.plan_eval import SIM_OPTIONS
+
+    for key in SIM_OPTIONS:  # the simulator options plan_eval refuses for planners that use a model
+        if (value := getattr(args, key)) is not None and (args.methods or args.ldp_tasks or args.time_plans):
+            p.error(f"--{key} {value} runs the simulator unlike the models' data: only the oracle and "
                     "random rows are meaningful; pass --methods with no values and no --ldp-tasks")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.time_plans:
