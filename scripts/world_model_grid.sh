@@ -11,8 +11,13 @@ wm() { "$PY" -m benchmarks.world_model --steps 3000 --quiet-wait "${QUIET_WAIT:-
 wm --tasks wall reacher --variants tcwm dinowm --seeds 0 1                       # TC-WM vs DINO-WM
 wm --tasks lift --variants tcwm no_align dinowm --seeds 0 1                      # paper checks need these
 wm --tasks wall reacher --variants no_align --seeds 0 1
-wm --tasks pointmaze pusht cheetah hopper can square --variants tcwm dinowm --seeds 0 1
-wm --tasks wall reacher lift --variants tcwm dinowm --seeds 2                    # third seed
-wm --tasks wall reacher lift --variants muzero --seeds 0 1
+wm --tasks pointmaze pusht cheetah hopper --variants tcwm dinowm --seeds 0 1
+# TC-WM-sized rows (10-20 min each) before the DINO-WM rows (45-110 min) and the Square collection,
+# so that an interrupted session lands as many rows as it can.
+wm --tasks can --variants tcwm --seeds 0 1
+wm --tasks wall reacher lift --variants tcwm --seeds 2                           # third seed
 wm --tasks wall reacher lift --variants rp mlp no_rec no_sdyn ds8 ds32 --seeds 0 1
+wm --tasks wall reacher lift --variants muzero --seeds 0 1
+wm --tasks can square --variants tcwm dinowm --seeds 0 1
+wm --tasks wall reacher lift --variants dinowm --seeds 2                         # third seed
 echo "world-model grid complete"
