@@ -148,17 +148,25 @@ def main() -> None:
 
 
 def seed_rows(shipped: list[dict[str, Any]], folder: Path | None = None) -> list[dict[str, Any]]:
-    """Rows of the seed rebuilds in ``benchmarks/checkpoints/`` beside their task's shipped (seed 0) row."""
+    """Rows of the TC-WM seed rebuilds in ``benchmarks/checkpoints/`` beside their task's shipped (seed 0) row.
+
+    Baseline checkpoints kept in the same folder (``<task>-dinowm-s<k>``, for planning) are left out: they
+    are no rebuild of the shipped recipe and carry no held-out metrics of their own.
+    """
     import filecmp
 
     from tcwm_gym.envs.model_source import default_checkpoint
+    from tcwm_gym.world_model.checkpoint import read_header
 
     folder = folder or SEED_CHECKPOINTS
     def is_shipped(path: Path, task: str) -> bool:  # the shipped file itself: its row is already there
         shipped_file = default_checkpoint(task)
         return shipped_file.is_file() and filecmp.cmp(path, shipped_file, shallow=False)
 
-    rows = [(p, row_of(p)) for p in sorted(folder.glob("*-s*.safetensors"))]
+    def is_tcwm(path: Path) -> bool:  # the DINO-WM baseline checkpoints kept there for planning are no rebuilds
+        return read_header(path).get("model", {}).get("method", "tcwm") == "tcwm"
+
+    rows = [(p, row_of(p)) for p in sorted(folder.glob("*-s*.safetensors")) if is_tcwm(p)]
     rebuilt = [r for p, r in rows if not is_shipped(p, r["task"])]
     tasks = {r["task"] for r in rebuilt}
     return sorted([r for r in shipped if r["task"] in tasks] + rebuilt,

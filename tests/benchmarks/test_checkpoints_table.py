@@ -66,6 +66,8 @@ def test_seed_rebuilds_sit_beside_their_tasks_shipped_row(wall_checkpoint, tmp_p
     head.pop("format", None)
     for seed in (2, 1):
         save_checkpoint(tmp_path / f"wall-s{seed}.safetensors", weights, {**head, "recipe": {"seed": seed}})
+    baseline = {**head, "recipe": {"seed": 0}, "model": {**head["model"], "method": "dinowm"}}
+    save_checkpoint(tmp_path / "wall-dinowm-s0.safetensors", weights, baseline)  # a planning baseline: no row
     shipped = [{**row_of(ckpt), "seed": 0}, {**row_of(ckpt), "task": "pusht", "seed": 0}]
     rows = seed_rows(shipped, tmp_path)
     assert [(r["task"], r["seed"]) for r in rows] == [("wall", 0), ("wall", 1), ("wall", 2)]  # pusht: no rebuild
