@@ -16,7 +16,8 @@ wm --tasks pointmaze pusht cheetah hopper --variants tcwm dinowm --seeds 0 1
 # so that an interrupted session lands as many rows as it can.
 wm --tasks can --variants tcwm --seeds 0 1
 wm --tasks wall reacher lift --variants tcwm --seeds 2                           # third seed
-wm --tasks wall reacher lift --variants rp mlp no_rec no_sdyn ds8 ds32 --seeds 0 1
+# One ablation at a time over both seeds, so that each one lands as a comparable pair.
+for v in rp no_rec mlp no_sdyn ds8 ds32; do wm --tasks wall reacher lift --variants "$v" --seeds 0 1; done
 wm --tasks wall reacher lift --variants muzero --seeds 0 1
 wm --tasks can square --variants tcwm dinowm --seeds 0 1
 wm --tasks wall reacher lift --variants dinowm --seeds 2                         # third seed
