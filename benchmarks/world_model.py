@@ -25,6 +25,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from tcwm_gym.atomic import exclusive_lock
 
 from benchmarks.common import (RESULTS, QuietGuard, add_quiet_args, group_rows, keep_row, kept_row, kept_rows, mean_std,
                                rank, stamp, write_results)
@@ -69,11 +70,12 @@ def pending(task: str, variants: list[str], seeds: list[int], steps: int) -> lis
     return [(v, s) for s in seeds for v in variants if kept_row("world_model", row_key(task, v, s, steps)) is None]
 
 
-def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict:
-    """Train + evaluate one model; reuses a finished run's metrics."""
-    from tcwm_gym.evaluation.evaluate import evaluate
-    from tcwm_gym.world_model.train import TrainConfig, train
+def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir: Path, args) -> dict | None:
+    """Train + evaluate one model; reuses a finished run's metrics.
 
+    Returns None when another process holds the row's run folder (two grid processes may run
+    side by side over overlapping rows; each row is trained by one of them).
+    """
     out = run_dir / task / f"{variant}-s{seed}"
     done = out / "bench.json"
     # Finished rows are also kept (small JSON) under results/, so a later run on another
@@ -83,7 +85,22 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
         return row
     if done.exists():
         return json.loads(done.read_text())
+    with exclusive_lock(out) as mine:
+        if not mine:  # another grid process is training this row: leave it to that one
+            logging.warning("%s is being trained by another process; skipped", out)
+            return None
+        # that process may have finished the row while this one waited for its turn
+        if (row := kept_row("world_model", key)) is not None:
+            return row
+        return _train_and_evaluate(task, variant, seed, data, cache, out, key, args)
+
+
+def _train_and_evaluate(task: str, variant: str, seed: int, data: Path, cache: Path, out: Path, key: str,
+                        args) -> dict:
+    """Train one grid cell (resuming its run folder), evaluate it on held-out episodes, keep its row."""
     from tcwm_gym.defaults import RECIPES
+    from tcwm_gym.evaluation.evaluate import evaluate
+    from tcwm_gym.world_model.train import TrainConfig, train
 
     recipe = RECIPES[task]
     cfg = TrainConfig(dataset=str(data), cache=str(cache), out=str(out), seed=seed, steps=args.steps,
@@ -181,11 +198,15 @@ def main() -> None:
     todo = [t for t in args.tasks if pending(t, args.variants, args.seeds, args.steps)]
     rows: list[dict] = []
     for task in todo:
-        data, cache = prepare(task, Path(args.data_dir))
+        # Collecting is resumable but not shareable: a second process waits for the first one's dataset.
+        with exclusive_lock(Path(args.data_dir) / task, wait=True):
+            data, cache = prepare(task, Path(args.data_dir))
         for seed in args.seeds:
             for v in args.variants:
-                rows.append(run_one(task, v, seed, data, cache, work / "runs", args))
-                logging.info("%s", {k: rows[-1][k] for k in ("task", "variant", "seed", "nmse_h1", "nmse_h5")})
+                if (row := run_one(task, v, seed, data, cache, work / "runs", args)) is None:
+                    continue
+                rows.append(row)
+                logging.info("%s", {k: row[k] for k in ("task", "variant", "seed", "nmse_h1", "nmse_h5")})
                 _write(kept_rows("world_model", order=row_order))  # every kept row, current after each run
 
 

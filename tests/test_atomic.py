@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tcwm_gym.atomic import atomic_path, write_text_atomic
+from tcwm_gym.atomic import atomic_path, exclusive_lock, write_text_atomic
 
 
 def test_write_replaces_whole_file_and_leaves_no_temp(tmp_path):
@@ -23,3 +23,23 @@ def test_failed_write_keeps_the_old_file(tmp_path):
             tmp.write_text("half")
             raise RuntimeError("interrupted")
     assert p.read_text() == "old" and [x.name for x in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_exclusive_lock_tells_the_second_holder_the_work_is_taken(tmp_path):
+    with exclusive_lock(tmp_path / "run") as first:
+        assert first is True
+        # a second open file description conflicts as a second process would
+        with exclusive_lock(tmp_path / "run") as second:
+            assert second is False
+        with exclusive_lock(tmp_path / "other") as elsewhere:
+            assert elsewhere is True
+    with exclusive_lock(tmp_path / "run") as again:  # released when the block ends
+        assert again is True
+
+
+def test_exclusive_lock_is_released_when_the_block_raises(tmp_path):
+    with pytest.raises(RuntimeError):
+        with exclusive_lock(tmp_path, wait=True):
+            raise RuntimeError("boom")
+    with exclusive_lock(tmp_path) as mine:
+        assert mine is True

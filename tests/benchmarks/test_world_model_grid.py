@@ -38,3 +38,16 @@ def test_the_grid_keeps_reachers_expert_data_apart_from_the_shipped_recipes(tmp_
     assert calls == [("reacher", tmp_path / "expert", {"policy": "expert"}), ("wall", tmp_path, {})]
     # the shipped recipe itself changed: `tcwm build-default reacher` collects random actions
     assert tcwm_gym.defaults.RECIPES["reacher"].policy == "random" != world_model.GRID_POLICY["reacher"]
+
+
+def test_a_row_another_process_is_training_is_skipped_not_trained_twice(results, tmp_path, monkeypatch):
+    from tcwm_gym.atomic import exclusive_lock
+
+    trained = []
+    monkeypatch.setattr(world_model, "_train_and_evaluate", lambda *a: trained.append(a) or {"task": "wall"})
+    args = type("Args", (), {"steps": 3000})()
+    with exclusive_lock(tmp_path / "runs" / "wall" / "tcwm-s0"):
+        assert world_model.run_one("wall", "tcwm", 0, None, None, tmp_path / "runs", args) is None
+    assert trained == []
+    assert world_model.run_one("wall", "tcwm", 0, None, None, tmp_path / "runs", args) == {"task": "wall"}
+    assert len(trained) == 1
