@@ -131,7 +131,7 @@ def _train_and_evaluate(task: str, variant: str, seed: int, data: Path, cache: P
                budget=args.steps, steps=int(summary["step"]), schedule_cut=bool(summary["schedule_cut"]),
                **{**stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
                           threads=1), **timing})  # the guard's load columns (start and end of training) win
-    done.write_text(json.dumps(row))
+    (out / "bench.json").write_text(json.dumps(row))
     keep_row("world_model", key, row)
     return row
 

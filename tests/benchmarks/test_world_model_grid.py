@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from benchmarks import common, world_model
@@ -51,3 +52,24 @@ def test_a_row_another_process_is_training_is_skipped_not_trained_twice(results,
     assert trained == []
     assert world_model.run_one("wall", "tcwm", 0, None, None, tmp_path / "runs", args) == {"task": "wall"}
     assert len(trained) == 1
+
+
+def test_one_grid_cell_trains_evaluates_and_keeps_its_row(results, tmp_path):
+    """A real (tiny) cell end to end: the kept row and the run's bench.json agree, and a second call reuses it."""
+    import argparse
+    import json
+
+    from tcwm_gym.data.embed import embed_dataset
+    from tcwm_gym.encoders import load_encoder
+
+    from conftest import write_dot_dataset
+
+    data = write_dot_dataset(tmp_path / "dots.h5", episodes=6, length=80, size=16)
+    cache = embed_dataset(data, load_encoder("random", dim=24, grid=2, input_size=16, seed=0), progress=False)
+    args = argparse.Namespace(steps=4, vis_steps=0, quiet_wait=0.0, quiet_load=99.0)
+    row = world_model.run_one("wall", "tcwm", 0, data, cache, tmp_path / "runs", args)
+    assert row["steps"] == 4 and row["task"] == "wall" and row["variant"] == "tcwm"
+    assert 0 < row["zs_dims"] <= 16 and np.isfinite(row["nmse_h1"])
+    assert json.loads((tmp_path / "runs" / "wall" / "tcwm-s0" / "bench.json").read_text()) == row
+    assert common.kept_row("world_model", world_model.row_key("wall", "tcwm", 0, 4)) == row
+    assert world_model.run_one("wall", "tcwm", 0, None, None, tmp_path / "runs", args) == row
