@@ -204,7 +204,7 @@ class VisualDecoder(nn.Module):
 
     def forward(self, tokens: Tensor) -> Tensor:
         """Map ``(..., N, C)`` tokens to ``(..., 3, image_size, image_size)`` images in ``[0, 1]``."""
-        lead, (n, c) = tokens.shape[:-2], tokens.shape[-2:]
+        lead, c = tokens.shape[:-2], tokens.shape[-1]
         x = tokens.reshape(-1, self.grid, self.grid, c).permute(0, 3, 1, 2)
         img = torch.sigmoid(self.body(self.stem(x)))
         return img.reshape(*lead, 3, self.image_size, self.image_size)
