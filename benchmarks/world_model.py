@@ -78,26 +78,32 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
     """
     out = run_dir / task / f"{variant}-s{seed}"
     done = out / "bench.json"
-    # Finished rows are also kept (small JSON) under results/, so a later run on another
-    # machine continues the grid instead of recomputing it.
     key = row_key(task, variant, seed, args.steps)
-    if (row := kept_row("world_model", key)) is not None:
+    if (row := _finished(key, done)) is not None:
         return row
-    if done.exists():
-        return json.loads(done.read_text())
     with exclusive_lock(out) as mine:
         if not mine:  # another grid process is training this row: leave it to that one
             logging.warning("%s is being trained by another process; skipped", out)
             return None
         # that process may have finished the row while this one waited for its turn
-        if (row := kept_row("world_model", key)) is not None:
+        if (row := _finished(key, done)) is not None:
             return row
-        return _train_and_evaluate(task, variant, seed, data, cache, out, key, args)
+        row = _train_and_evaluate(task, variant, seed, data, cache, out, args)
+        done.write_text(json.dumps(row))
+        keep_row("world_model", key, row)
+        return row
 
 
-def _train_and_evaluate(task: str, variant: str, seed: int, data: Path, cache: Path, out: Path, key: str,
-                        args) -> dict:
-    """Train one grid cell (resuming its run folder), evaluate it on held-out episodes, keep its row."""
+def _finished(key: str, done: Path) -> dict | None:
+    """A finished row: kept under results/ (so a later run on another machine continues the grid
+    instead of recomputing it), or in its run folder."""
+    if (row := kept_row("world_model", key)) is not None:
+        return row
+    return json.loads(done.read_text()) if done.exists() else None
+
+
+def _train_and_evaluate(task: str, variant: str, seed: int, data: Path, cache: Path, out: Path, args) -> dict:
+    """Train one grid cell (resuming its run folder) and evaluate it on held-out episodes: its row."""
     from tcwm_gym.defaults import RECIPES
     from tcwm_gym.evaluation.evaluate import evaluate
     from tcwm_gym.world_model.train import TrainConfig, train
@@ -131,8 +137,6 @@ def _train_and_evaluate(task: str, variant: str, seed: int, data: Path, cache: P
                budget=args.steps, steps=int(summary["step"]), schedule_cut=bool(summary["schedule_cut"]),
                **{**stamp(seed, steps=int(summary["step"]), lr=recipe.lr, batch=recipe.batch_size, profile="cpu",
                           threads=1), **timing})  # the guard's load columns (start and end of training) win
-    (out / "bench.json").write_text(json.dumps(row))
-    keep_row("world_model", key, row)
     return row
 
 
@@ -198,9 +202,7 @@ def main() -> None:
     todo = [t for t in args.tasks if pending(t, args.variants, args.seeds, args.steps)]
     rows: list[dict] = []
     for task in todo:
-        # Collecting is resumable but not shareable: a second process waits for the first one's dataset.
-        with exclusive_lock(Path(args.data_dir) / task, wait=True):
-            data, cache = prepare(task, Path(args.data_dir))
+        data, cache = prepare(task, Path(args.data_dir))  # waits while another process collects it
         for seed in args.seeds:
             for v in args.variants:
                 if (row := run_one(task, v, seed, data, cache, work / "runs", args)) is None:

@@ -105,7 +105,12 @@ def check_policy(data: Path, policy: str, want_substeps: int | None = None) -> N
 
 def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed: int = 0, progress: bool = True,
                          **recipe_overrides: Any) -> tuple[Path, Path]:
-    """Collect the task's default dataset and cache its EfficientNet-Lite0 tokens (once)."""
+    """Collect the task's default dataset and cache its EfficientNet-Lite0 tokens (once).
+
+    Collection resumes but cannot be shared: a second process (another build or benchmark)
+    waits for the first one's dataset instead of writing the same partial file.
+    """
+    from tcwm_gym.atomic import exclusive_lock
     from tcwm_gym.data.collect import CollectConfig, collect
     from tcwm_gym.data.embed import embed_dataset, embedding_path
     from tcwm_gym.encoders import load_encoder
@@ -114,17 +119,17 @@ def prepare_default_data(task: str, work_dir: str | Path = "runs/defaults", seed
         raise ValueError(f"unknown task {task!r}; choose one of: {', '.join(RECIPES)}")
     recipe = dataclasses.replace(RECIPES[task], **recipe_overrides)
     work = Path(work_dir) / task
-    work.mkdir(parents=True, exist_ok=True)
     data = work / f"{task}.h5"
-    if not data.exists():
-        collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
-                              seed=seed, workers=recipe.workers, policy=recipe.policy, substeps=recipe.substeps),
-                progress=progress)
-    else:
-        check_policy(data, recipe_policy(task, recipe), recipe.substeps)
     cache = embedding_path(data, "efficientnet-lite0")
-    if not cache.exists():
-        embed_dataset(data, load_encoder("efficientnet-lite0"), progress=progress)
+    with exclusive_lock(work, wait=True):
+        if not data.exists():
+            collect(CollectConfig(task=task, episodes=recipe.episodes, max_steps=recipe.max_steps, out=str(data),
+                                  seed=seed, workers=recipe.workers, policy=recipe.policy, substeps=recipe.substeps),
+                    progress=progress)
+        else:
+            check_policy(data, recipe_policy(task, recipe), recipe.substeps)
+        if not cache.exists():
+            embed_dataset(data, load_encoder("efficientnet-lite0"), progress=progress)
     return data, cache
 
 

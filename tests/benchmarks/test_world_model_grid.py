@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import pytest
 
@@ -46,7 +48,7 @@ def test_a_row_another_process_is_training_is_skipped_not_trained_twice(results,
 
     trained = []
     monkeypatch.setattr(world_model, "_train_and_evaluate", lambda *a: trained.append(a) or {"task": "wall"})
-    args = type("Args", (), {"steps": 3000})()
+    args = argparse.Namespace(steps=3000)
     with exclusive_lock(tmp_path / "runs" / "wall" / "tcwm-s0"):
         assert world_model.run_one("wall", "tcwm", 0, None, None, tmp_path / "runs", args) is None
     assert trained == []
@@ -56,7 +58,6 @@ def test_a_row_another_process_is_training_is_skipped_not_trained_twice(results,
 
 def test_one_grid_cell_trains_evaluates_and_keeps_its_row(results, tmp_path):
     """A real (tiny) cell end to end: the kept row and the run's bench.json agree, and a second call reuses it."""
-    import argparse
     import json
 
     from tcwm_gym.data.embed import embed_dataset
