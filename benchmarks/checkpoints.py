@@ -11,7 +11,8 @@ episodes). This script collects them into ``results/checkpoints.{csv,md}`` with 
 target of the world-model issue, so the README's checkpoint table has a row to point at. The
 validation curve (``nmse_h1``, and ``r2_h1`` where the build recorded it) of each build that
 produced a shipped checkpoint (``runs/defaults/<task>/run/log.csv``) is kept as
-``results/checkpoint_curves/<task>_val.csv``.
+``results/checkpoint_curves/<task>_val.csv`` and drawn, every task against its family's h=1 targets, in
+``results/checkpoint_curves.png``.
 """
 
 from __future__ import annotations
@@ -113,6 +114,56 @@ def keep_curve(task: str, log_csv: Path) -> Path | None:
     return out
 
 
+def plot_curves(folder: Path, out: Path) -> Path | None:
+    """Draw every kept validation curve (NMSE h=1 and R² h=1 against the step) with its family's h=1 targets.
+
+    Returns:
+        The PNG written, or ``None`` when ``folder`` holds no curve.
+    """
+    from tcwm_gym.tasks.registry import task_spec
+
+    curves = {}
+    for path in sorted(folder.glob("*_val.csv")):
+        with path.open(newline="") as fh:
+            curves[path.name.removesuffix("_val.csv")] = list(csv.DictReader(fh))
+    if not curves:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    colours = plt.get_cmap("tab10")
+    targets: list[dict[float, set[str]]] = [{}, {}]  # per panel: target value -> families it is for
+    for i, (task, rows) in enumerate(curves.items()):
+        fam = task_spec(task).family
+        for k, (col, target) in enumerate((("nmse_h1", TARGETS[fam][0]), ("r2_h1", TARGETS[fam][2]))):
+            pts = [(int(r["step"]), float(r[col])) for r in rows if r.get(col) not in (None, "")]
+            if pts:
+                axes[k].plot(*zip(*pts), "-", lw=1.2, color=colours(i % 10), label=task)
+                targets[k].setdefault(target, set()).add(fam)
+    for ax, marks in zip(axes, targets):
+        for value, fams in marks.items():
+            ax.axhline(value, color="0.4", lw=0.8, ls=":")
+            ax.annotate(f"target: {', '.join(sorted(fams))}", (1.0, value), xycoords=("axes fraction", "data"),
+                        ha="right", va="bottom", fontsize=6, color="0.3")
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("latent NMSE, h=1")
+    axes[1].set_ylabel("proprio R² from the predicted latent, h=1")
+    axes[1].set_title("builds that recorded it", fontsize=8)
+    axes[1].legend(fontsize=7, loc="lower right")
+    for ax in axes:
+        ax.set_xlabel("optimiser step")
+    fig.legend(*axes[0].get_legend_handles_labels(), fontsize=7, ncol=len(curves), loc="lower center")
+    fig.suptitle("Shipped builds: validation curves (dotted: the h=1 targets of the world-model issue)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dir", default=None, help="checkpoint folder (default: the package's assets/checkpoints)")
@@ -128,6 +179,7 @@ def main() -> None:
         if r["date"] and (run / "best.json").exists() and json.loads((run / "best.json").read_text()).get(
                 "train", {}).get("date") == r["date"]:
             keep_curve(r["task"], run / "log.csv")
+    plot_curves(RESULTS / "checkpoint_curves", RESULTS / "checkpoint_curves.png")
     write_results("checkpoints", rows, "Shipped default checkpoints (held-out episodes, from their headers)",
                   columns=COLUMNS,
                   notes="nmse = open-loop latent MSE / latent variance at h model steps; r2 = R² of a proprio probe "

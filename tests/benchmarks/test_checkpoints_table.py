@@ -121,3 +121,16 @@ def test_the_shipped_file_itself_is_not_listed_twice(wall_checkpoint, tmp_path, 
     save_checkpoint(tmp_path / "seeds" / "wall-s1.safetensors", weights, {**head, "recipe": {"seed": 1}})
     shipped = [{**row_of(ckpt), "seed": 0}]
     assert [(r["task"], r["seed"]) for r in seed_rows(shipped, tmp_path / "seeds")] == [("wall", 0), ("wall", 1)]
+
+
+def test_plot_curves_draws_the_kept_curves(tmp_path):
+    from benchmarks.checkpoints import plot_curves
+
+    curves = tmp_path / "curves"
+    curves.mkdir()
+    assert plot_curves(curves, tmp_path / "none.png") is None and not (tmp_path / "none.png").exists()
+    (curves / "wall_val.csv").write_text("step,minutes,nmse_h1,total\n250,1.0,0.2,0.5\n500,2.0,0.08,0.3\n")
+    (curves / "can_val.csv").write_text("step,minutes,nmse_h1,r2_h1,total\n250,1.0,0.3,0.5,0.9\n500,2.0,0.2,0.8,0.7\n")
+    out = plot_curves(curves, tmp_path / "curves.png")
+    assert out == tmp_path / "curves.png" and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp*"))  # written through a temporary file, nothing left behind
