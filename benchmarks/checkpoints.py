@@ -152,11 +152,12 @@ def plot_curves(folder: Path, out: Path) -> Path | None:
     axes[0].set_ylabel("latent NMSE, h=1")
     axes[1].set_ylabel("proprio R² from the predicted latent, h=1")
     axes[1].set_title("builds that recorded it", fontsize=8)
-    axes[1].legend(fontsize=7, loc="lower right")
+    if targets[1]:  # older logs have no r2_h1: no empty legend
+        axes[1].legend(fontsize=7, loc="lower right")
     for ax in axes:
         ax.set_xlabel("optimiser step")
     fig.legend(*axes[0].get_legend_handles_labels(), fontsize=7, ncol=len(curves), loc="lower center")
-    fig.suptitle("Shipped builds: validation curves (dotted: the h=1 targets of the world-model issue)", fontsize=9)
+    fig.suptitle("Shipped builds: validation curves (dotted: the h=1 target of each task family)", fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     with atomic_path(out) as tmp:
         fig.savefig(tmp, dpi=110, format="png")

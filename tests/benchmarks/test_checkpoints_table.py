@@ -134,3 +134,16 @@ def test_plot_curves_draws_the_kept_curves(tmp_path):
     out = plot_curves(curves, tmp_path / "curves.png")
     assert out == tmp_path / "curves.png" and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob("*.tmp*"))  # written through a temporary file, nothing left behind
+
+
+def test_plot_curves_without_r2_columns_draws_no_empty_legend(tmp_path):
+    import warnings
+
+    from benchmarks.checkpoints import plot_curves
+
+    curves = tmp_path / "curves"
+    curves.mkdir()
+    (curves / "wall_val.csv").write_text("step,minutes,nmse_h1,total\n250,1.0,0.2,0.5\n500,2.0,0.08,0.3\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib warns on a legend with no labelled artists
+        assert plot_curves(curves, tmp_path / "curves.png").stat().st_size > 0
