@@ -128,13 +128,12 @@ def plot_curves(folder: Path, out: Path) -> Path | None:
             curves[path.name.removesuffix("_val.csv")] = list(csv.DictReader(fh))
     if not curves:
         return None
-    import matplotlib
+    from matplotlib import colormaps
+    from tcwm_gym.evaluation.figures import new_figure, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    colours = plt.get_cmap("tab10")
+    fig = new_figure(10, 4)
+    axes = fig.subplots(1, 2)
+    colours = colormaps["tab10"]
     targets: list[dict[float, set[str]]] = [{}, {}]  # per panel: target value -> families it is for
     for i, (task, rows) in enumerate(curves.items()):
         fam = task_spec(task).family
@@ -159,10 +158,7 @@ def plot_curves(folder: Path, out: Path) -> Path | None:
     fig.legend(*axes[0].get_legend_handles_labels(), fontsize=7, ncol=len(curves), loc="lower center")
     fig.suptitle("Shipped builds: validation curves (dotted: the h=1 target of each task family)", fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def main() -> None:

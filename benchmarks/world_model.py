@@ -25,7 +25,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from tcwm_gym.atomic import exclusive_lock
+from tcwm_gym.atomic import exclusive_lock, write_text_atomic
 
 from benchmarks.common import (RESULTS, QuietGuard, add_quiet_args, group_rows, keep_row, kept_row, kept_rows, mean_std,
                                rank, stamp, write_results)
@@ -89,7 +89,7 @@ def run_one(task: str, variant: str, seed: int, data: Path, cache: Path, run_dir
         if (row := _finished(key, done)) is not None:
             return row
         row = _train_and_evaluate(task, variant, seed, data, cache, out, args)
-        done.write_text(json.dumps(row))
+        write_text_atomic(done, json.dumps(row))  # a kill mid-write leaves no half row to read back
         keep_row("world_model", key, row)
         return row
 
