@@ -39,6 +39,15 @@ def embedding_path(dataset: str | Path, encoder: str) -> Path:
     return p.with_name(f"{p.stem}.{encoder}.emb.h5")
 
 
+def _embed_command(dataset: Path, cache: Path) -> str:
+    """The ``tcwm embed`` call that writes ``cache`` for ``dataset`` (its encoder read from a default name)."""
+    prefix, suffix = f"{Path(dataset).stem}.", ".emb.h5"
+    name = cache.name
+    if cache.parent == Path(dataset).parent and name.startswith(prefix) and name.endswith(suffix):
+        return f"tcwm embed {dataset} --encoder {name[len(prefix):-len(suffix)]}"
+    return f"tcwm embed {dataset} --out {cache}"
+
+
 def _fingerprint(ds: OfflineDataset) -> dict[str, Any]:
     return {"task": ds.task, "episodes": len(ds), "frames": ds.num_frames, "seed": ds.meta.get("seed"),
             "names": ",".join(ds.names)}
@@ -119,6 +128,9 @@ class EmbeddingCache:
 
     def __init__(self, path: str | Path, dataset: OfflineDataset | None = None) -> None:
         self.path = Path(path)
+        if not self.path.exists() and dataset is not None:  # name the command that makes it
+            raise DatasetError(f"embedding cache {self.path} does not exist; make it with "
+                               f"`{_embed_command(dataset.path, self.path)}`")
         self._file = open_h5(self.path, what="embedding cache")
         try:
             root = self._file["emb"]

@@ -10,6 +10,7 @@ the training recipe and held-out metrics. The JSON lives in the safetensors meta
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +40,17 @@ def save_checkpoint(path: str | Path, state: dict[str, torch.Tensor], header: di
     tensors = {k: v.detach().to("cpu").contiguous() for k, v in state.items()}
     with atomic_path(path) as tmp:
         save_file(tensors, str(tmp), metadata={"tcwm": json.dumps(head, sort_keys=True)})
+        # safetensors creates its file owner-only (0600); give it the mode any other file gets under the umask,
+        # so a checkpoint shared in a group folder is readable like its .json sidecar.
+        tmp.chmod(0o666 & ~_umask())
     write_text_atomic(path.with_suffix(".json"), json.dumps(head, indent=2, sort_keys=True))
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)  # the only portable way to read it is to set it; restore at once
+    os.umask(mask)
+    return mask
 
 
 def read_header(path: str | Path) -> dict[str, Any]:

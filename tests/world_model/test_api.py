@@ -84,3 +84,13 @@ def test_checkpoint_error_paths(trained, tmp_path):
     other = load_encoder("random", dim=32, grid=2, input_size=16, seed=0)
     with pytest.raises(CheckpointError, match="trained on random"):
         load_world_model(ckpt, encoder=other)
+
+
+def test_checkpoint_file_gets_the_umask_mode_like_its_sidecar(trained):
+    ckpt, _ = trained
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    assert ckpt.stat().st_mode & 0o777 == 0o666 & ~mask
+    assert ckpt.with_suffix(".json").stat().st_mode & 0o777 == 0o666 & ~mask
