@@ -48,7 +48,15 @@ def save_checkpoint(path: str | Path, state: dict[str, torch.Tensor], header: di
 
 
 def _umask() -> int:
-    mask = os.umask(0)  # the only portable way to read it is to set it; restore at once
+    """The process umask, read without changing it where Linux allows (another thread may be creating files)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0)  # elsewhere the only way to read it is to set it; restore at once
     os.umask(mask)
     return mask
 
