@@ -128,10 +128,8 @@ class EmbeddingCache:
 
     def __init__(self, path: str | Path, dataset: OfflineDataset | None = None) -> None:
         self.path = Path(path)
-        if not self.path.exists() and dataset is not None:  # name the command that makes it
-            raise DatasetError(f"embedding cache {self.path} does not exist; make it with "
-                               f"`{_embed_command(dataset.path, self.path)}`")
-        self._file = open_h5(self.path, what="embedding cache")
+        make = f"`{_embed_command(dataset.path, self.path)}`" if dataset is not None else "`tcwm embed`"
+        self._file = open_h5(self.path, what="embedding cache", make=make)
         try:
             root = self._file["emb"]
             if root.attrs.get("format") != EMB_FORMAT or not root.attrs.get("complete", False):

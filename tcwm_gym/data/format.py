@@ -68,8 +68,14 @@ def partial_path(path: Path) -> Path:
     return path.with_name(path.name + ".partial")
 
 
-def open_h5(path: Path, what: str = "dataset") -> h5py.File:
+def open_h5(path: Path, what: str = "dataset", make: str | None = None) -> h5py.File:
     """Open an HDF5 file read-only, turning h5py's errors into one line.
+
+    Args:
+        path: the file.
+        what: what it is, for the message.
+        make: the command that writes (and resumes) it, named when it is missing
+            (default: a dataset's `tcwm collect`, named only when an unfinished one exists).
 
     Raises:
         DatasetError: if the file is missing, truncated or not HDF5.
@@ -78,7 +84,9 @@ def open_h5(path: Path, what: str = "dataset") -> h5py.File:
     if not path.exists():
         hint = ""
         if partial_path(path).exists():
-            hint = " (an unfinished collection exists: re-run the same `tcwm collect` to resume it)"
+            hint = f" (an unfinished one exists: re-run {make or 'the same `tcwm collect`'} to resume it)"
+        elif make:
+            hint = f"; make it with {make}"
         raise DatasetError(f"{what} {path} does not exist{hint}")
     try:
         return h5py.File(path, "r")
