@@ -51,10 +51,10 @@ def goal_distance(task: Any, goal: np.ndarray) -> float:
     if name in ("wall", "pointmaze"):
         return float(np.linalg.norm(task.get_state()[:2] - g[:2]) / task.spec.success_threshold)
     if name == "pusht":
-        from tcwm_gym.tasks.pusht import SUCCESS_ANGLE, SUCCESS_POSITION, _angle_diff
+        from tcwm_gym.tasks.pusht import SUCCESS_ANGLE, SUCCESS_POSITION, angle_diff
 
         s = task.get_state()
-        return float(np.linalg.norm(s[:4] - g[:4]) / SUCCESS_POSITION + _angle_diff(s[4], g[4]) / SUCCESS_ANGLE)
+        return float(np.linalg.norm(s[:4] - g[:4]) / SUCCESS_POSITION + angle_diff(s[4], g[4]) / SUCCESS_ANGLE)
     if hasattr(task, "qpos_distance"):
         return float(task.qpos_distance(g) / task.spec.success_threshold)
     raise ValueError(f"{name} has no goal-state distance for the oracle (its success test is intrinsic); "

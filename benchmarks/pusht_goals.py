@@ -49,10 +49,10 @@ log = logging.getLogger(__name__)
 
 def goal_demands(start: np.ndarray, goal: np.ndarray) -> dict[str, float]:
     """What a goal asks of the start: block displacement (px), block turn (degrees), pusher displacement (px)."""
-    from tcwm_gym.tasks.pusht import _angle_diff
+    from tcwm_gym.tasks.pusht import angle_diff
 
     return {"block_moved_px": float(np.linalg.norm(goal[2:4] - start[2:4])),
-            "block_turned_deg": float(np.degrees(_angle_diff(goal[4], start[4]))),
+            "block_turned_deg": float(np.degrees(angle_diff(goal[4], start[4]))),
             "pusher_moved_px": float(np.linalg.norm(goal[:2] - start[:2]))}
 
 
@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         w = csv.DictWriter(fh, fieldnames=list(episodes[0]))
         w.writeheader()
         w.writerows(episodes)
-    meta = stamp(0, checkpoint=Path(args.checkpoint).name, episodes=args.episodes, max_steps=args.max_steps,
+    meta = stamp(EPISODE_SEED, checkpoint=Path(args.checkpoint).name, episodes=args.episodes, max_steps=args.max_steps,
                  episode_seed=EPISODE_SEED)
     rows = [{**summarise(episodes, ref), **meta} for ref in REFERENCES]
     notes = ("The strict Push-T planning episodes (the same starts and goals as `planning_summary.md`'s rows). "

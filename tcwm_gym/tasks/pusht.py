@@ -51,7 +51,7 @@ import numpy as np
 
 from tcwm_gym.tasks.base import StepResult, Task, TaskSpec
 
-__all__ = ["PushTTask", "GOAL_STEPS"]
+__all__ = ["PushTTask", "GOAL_STEPS", "SUCCESS_POSITION", "SUCCESS_ANGLE", "angle_diff"]
 
 AGENT_RADIUS = 15.0
 CONTACT_TOLERANCE = 1.0
@@ -63,7 +63,8 @@ GOAL_STEPS = 25
 _RAW = 512  # side of the env's drawing surface in pixels
 
 
-def _angle_diff(a: float, b: float) -> float:
+def angle_diff(a: float, b: float) -> float:
+    """The smaller of the two angles between ``a`` and ``b`` (radians, in ``[0, pi]``)."""
     d = abs(float(a) - float(b)) % (2 * np.pi)
     return min(d, 2 * np.pi - d)
 
@@ -275,7 +276,7 @@ class PushTTask(Task):
         g = self._check_goal(goal)
         cur = self.get_state()
         close = np.linalg.norm(cur[:4] - g[:4]) < SUCCESS_POSITION
-        return bool(close and _angle_diff(cur[4], g[4]) < SUCCESS_ANGLE)
+        return bool(close and angle_diff(cur[4], g[4]) < SUCCESS_ANGLE)
 
     @staticmethod
     def _check_goal(goal: np.ndarray) -> np.ndarray:

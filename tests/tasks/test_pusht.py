@@ -216,3 +216,11 @@ def test_active_goal_changes_probe_and_target():
     np.testing.assert_allclose(t.probe_groups()["object"], expected, rtol=1e-6)
     t.set_goal(None)
     np.testing.assert_allclose(t.target_block_pose(), GOAL_ZONE)
+
+
+def test_angle_diff_is_the_shorter_way_round():
+    from tcwm_gym.tasks.pusht import angle_diff
+
+    assert angle_diff(0.1, 2 * np.pi - 0.1) == pytest.approx(0.2)
+    assert angle_diff(7 * np.pi, 0.0) == pytest.approx(np.pi)
+    assert angle_diff(-0.3, 0.2) == pytest.approx(0.5) and angle_diff(1.0, 1.0) == 0.0
