@@ -27,7 +27,6 @@ not planners (a planner sees images and proprio only). Writes
 from __future__ import annotations
 
 import argparse
-import csv
 import logging
 from pathlib import Path
 from typing import Any
@@ -37,23 +36,25 @@ from tqdm import tqdm
 
 from agents.common import stream_seed, wilson_interval
 from benchmarks.common import RESULTS, stamp, write_results
-from tcwm_gym.atomic import atomic_path
+from tcwm_gym.atomic import write_text_atomic
+from tcwm_gym.evaluation.report import csv_text
 
 __all__ = ["REFERENCES", "goal_demands", "run_reference", "summarise", "main"]
 
 NAME = "pusht_goals"
 REFERENCES = ("scripted-zone", "scripted-goal")
 _POLICY_STREAM = 0x50555348  # "PUSH": the reference pusher's own noise, never the goal sampler's
-log = logging.getLogger(__name__)
 
 
-def goal_demands(start: np.ndarray, goal: np.ndarray) -> dict[str, float]:
-    """What a goal asks of the start: block displacement (px), block turn (degrees), pusher displacement (px)."""
-    from tcwm_gym.tasks.pusht import angle_diff
+def goal_demands(start: np.ndarray, goal: np.ndarray) -> dict[str, Any]:
+    """What a goal asks of the start: block displacement (px), block turn (degrees), pusher displacement (px),
+    and whether the block already meets the success test's tolerances (only the pusher must move)."""
+    from tcwm_gym.tasks.pusht import SUCCESS_ANGLE, SUCCESS_POSITION, angle_diff
 
-    return {"block_moved_px": float(np.linalg.norm(goal[2:4] - start[2:4])),
-            "block_turned_deg": float(np.degrees(angle_diff(goal[4], start[4]))),
-            "pusher_moved_px": float(np.linalg.norm(goal[:2] - start[:2]))}
+    moved, turned = float(np.linalg.norm(goal[2:4] - start[2:4])), angle_diff(goal[4], start[4])
+    return {"block_moved_px": moved, "block_turned_deg": float(np.degrees(turned)),
+            "pusher_moved_px": float(np.linalg.norm(goal[:2] - start[:2])),
+            "block_placed_at_start": bool(moved < SUCCESS_POSITION and turned < SUCCESS_ANGLE)}
 
 
 def run_reference(task: Any, start: np.ndarray, goal: np.ndarray, reference: str, seed: int,
@@ -104,7 +105,6 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     """Measure the episodes and write the tables; returns the rows."""
     from benchmarks.planning import EPISODE_SEED
     from tcwm_gym.envs.planning_env import TCWMPlanningEnv
-    from tcwm_gym.tasks.pusht import SUCCESS_ANGLE, SUCCESS_POSITION
     from tcwm_gym.world_model import load_world_model
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -126,18 +126,13 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         task, goal = env.task, env.goal_state
         start = task.get_state()
         ep = {"seed": seed, **goal_demands(start, goal)}
-        ep["block_placed_at_start"] = bool(ep["block_moved_px"] < SUCCESS_POSITION
-                                           and np.radians(ep["block_turned_deg"]) < SUCCESS_ANGLE)
         for i, ref in enumerate(REFERENCES):
             ep[ref] = run_reference(task, start, goal, ref, stream_seed(seed, i, _POLICY_STREAM), args.max_steps)
         episodes.append(ep)
     env.close()
     out = RESULTS / f"{NAME}_runs" / "episodes.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp, tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(episodes[0]))
-        w.writeheader()
-        w.writerows(episodes)
+    write_text_atomic(out, csv_text(episodes))
     meta = stamp(EPISODE_SEED, checkpoint=Path(args.checkpoint).name, episodes=args.episodes, max_steps=args.max_steps,
                  episode_seed=EPISODE_SEED)
     rows = [{**summarise(episodes, ref), **meta} for ref in REFERENCES]
