@@ -47,7 +47,7 @@ from tcwm_gym.errors import CheckpointError
 from tcwm_gym.world_model.windows import Normalizer
 from tcwm_gym.atomic import atomic_path, write_text_atomic
 
-__all__ = ["LDPConfig", "LDPAgent", "train_ldp"]
+__all__ = ["LDPConfig", "LDPAgent", "train_ldp", "medoid_index"]
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +70,9 @@ class LDPConfig:
     """DDPM beta schedule."""
     latent: Literal["pooled", "task"] = "pooled"
     """Planning space: pooled z (mean over patches, all d_z dims) or task (its z^s dims, wm.task_dims)."""
+    plan_samples: int = 1
+    """Plans sampled per replanning; above 1 the medoid is executed (the plan with the least summed L2
+    distance to the others), a choice made at evaluation like H_a."""
     latent_clip: float = 5.0
     """Bound on the denoised latent estimate, in training std units (DDPM sample clipping)."""
     goal_conditioned: bool = True
@@ -102,7 +105,7 @@ class LDPConfig:
     """Torch device for training and sampling."""
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "execute", "diffusion_steps", "planner_hidden", "planner_depth", "idm_hidden",
+        for name in ("horizon", "execute", "plan_samples", "diffusion_steps", "planner_hidden", "planner_depth", "idm_hidden",
                      "idm_depth", "steps", "batch_size"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"LDPConfig.{name}={getattr(self, name)} must be >= 1")
@@ -112,6 +115,18 @@ class LDPConfig:
             raise ValueError(f"LDPConfig.condition={self.condition!r}; use 'plan' or 'patches'")
         if self.execute > self.horizon:
             raise ValueError(f"LDPConfig.execute={self.execute} exceeds horizon={self.horizon}; lower --execute")
+
+
+def medoid_index(plans: Tensor) -> int:
+    """Index of the medoid of sampled plans ``(K, ...)``: the one with the least summed L2 distance to the others.
+
+    DDPM samples spread around the demos' distribution; the medoid is the sample most of the others agree
+    with, a mode-seeking choice that stays one of the samples (a mean of two modes would be neither).
+    """
+    if plans.shape[0] == 1:
+        return 0
+    flat = plans.flatten(1)
+    return int(torch.cdist(flat, flat).sum(dim=1).argmin())
 
 
 def _latent_dims(wm: Any, latent: str) -> np.ndarray:
@@ -184,10 +199,13 @@ class LDPAgent:
             if z_goal is None:
                 raise ValueError("this LDP agent is goal-conditioned: pass z_goal")
             c_goal = self.condition(as_single(z_goal))[None]
-        shape = (1, self.config.horizon, len(self.dims))
-        plan = self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
-                                    clip=self.config.latent_clip, device=self.device)
-        return plan[0]
+        k = self.config.plan_samples
+        c_now = c_now.expand(k, -1)
+        c_goal = None if c_goal is None else c_goal.expand(k, -1)
+        shape = (k, self.config.horizon, len(self.dims))
+        plans = self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
+                                     clip=self.config.latent_clip, device=self.device)
+        return plans[medoid_index(plans)]
 
     @torch.no_grad()
     def decode_actions(self, z_now: Tensor, plan: Tensor) -> Tensor:
@@ -231,11 +249,12 @@ class LDPAgent:
 
     @classmethod
     def load(cls, path: str | Path, wm: Any, seed: int = 0, device: str | None = None,
-             execute: int | None = None) -> "LDPAgent":
+             execute: int | None = None, plan_samples: int | None = None) -> "LDPAgent":
         """Load an agent saved by :func:`train_ldp` / :meth:`save` (a directory) for world model ``wm``.
 
         ``execute`` overrides the trained H_a: the weights do not depend on it (training sees whole
-        windows), so how much of each plan runs before replanning is an evaluation choice.
+        windows), so how much of each plan runs before replanning is an evaluation choice; so is
+        ``plan_samples``, the plans sampled per replanning (their medoid runs).
 
         Raises:
             CheckpointError: missing files, or an LDP trained on another world model's latents.
@@ -245,7 +264,8 @@ class LDPAgent:
             raise CheckpointError(f"{path} holds no {CONFIG} + {WEIGHTS}; train one with train_ldp / `tcwm ldp`")
         meta = json.loads((path / CONFIG).read_text())
         cfg_dict = dict(meta["config"], **({"device": device} if device else {}),
-                        **({"execute": int(execute)} if execute is not None else {}))
+                        **({"execute": int(execute)} if execute is not None else {}),
+                        **({"plan_samples": int(plan_samples)} if plan_samples is not None else {}))
         cfg = LDPConfig(**cfg_dict)
         width = int(wm.frameskip) * int(wm.action_dim)
         if (meta["action_width"], meta["frameskip"], meta["latent_dim"]) != (width, wm.frameskip, int(wm.latent_dim)):

@@ -86,6 +86,8 @@ class PlanEvalConfig:
     """Env-step budget per episode; None: strict the task's episode length, dinowm max-replans whole plans."""
     ldp: str | None = None
     """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
+    ldp_samples: int | None = None
+    """ldp: plans sampled per replanning, their medoid executed; None: the planner's own (1)."""
     nn_data: str | None = None
     """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
     nn_mode: Literal["frame", "demo", "actions", "probe"] = "frame"
@@ -161,6 +163,9 @@ class PlanEvalConfig:
             raise ValueError(f"--substeps {self.substeps} must be >= 1")
         if self.planner in ("ldp", "nn") and not self.ldp:
             raise ValueError(f"--planner {self.planner} needs --ldp DIR (train one with `tcwm train-ldp`)")
+        if self.ldp_samples is not None and (self.planner != "ldp" or self.ldp_samples < 1):
+            raise ValueError(f"--ldp-samples {self.ldp_samples}: a count >= 1, for --planner ldp only "
+                             "(the other planners sample no latent plans)")
 
 
 def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, run_seed: int) -> Any:
@@ -182,7 +187,7 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
         return cem if cfg.planner == "cem" else _waypoint_agent(cfg, wm, cem)
     from agents.ldp import LDPAgent
 
-    ldp = LDPAgent.load(cfg.ldp, wm, execute=cfg.execute)
+    ldp = LDPAgent.load(cfg.ldp, wm, execute=cfg.execute, plan_samples=cfg.ldp_samples)
     return ldp if cfg.planner == "ldp" else _retrieval_agent(cfg, wm, ldp)
 
 
@@ -373,7 +378,8 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    for key, default in (("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False), ("nn_open_loop", False),
+    for key, default in (("ldp_samples", None), ("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False),
+                         ("nn_open_loop", False),
                          ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
                          ("contact", None), ("start_velocity", "rest"), ("sampler", "task")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume

@@ -11,7 +11,8 @@ and step budget (``<wm-runs>/<task>/<method>-s<seed>/best.safetensors``). For ev
 protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
 
 * ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
-  goal-conditioned, so it runs with and without the goal image) on each world model;
+  goal-conditioned, so it runs with and without the goal image) on each world model; ``ldp[-nogoal]-k<K>``
+  with ``--ldp-samples K``: the same planner sampling K plans per replanning and executing their medoid;
 * ``nn`` / ``nn-demo`` / ``nn-actions`` / ``nn-probe`` with ``--ldp-nn frame demo actions probe`` (LDP
   tasks): the no-goal LDP's inverse dynamics tracking the next latents of the nearest training frame,
   or of one training demo followed forward, chosen by its first frame, by the first actions or by the
@@ -49,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -141,6 +143,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
         own = {k: v for k, v in ldp.items() if k not in ("planner_loss", "idm_loss")}
         if summary["config"].get("execute") is not None:  # H_a as evaluated (the trained one is a default)
             own["execute"] = summary["config"]["execute"]
+        if summary["config"].get("ldp_samples") is not None:  # plans sampled per replanning, as evaluated
+            own["plan_samples"] = summary["config"]["ldp_samples"]
     elif planner == "random":
         own = {"execute": st["execute"]}
     else:
@@ -183,14 +187,15 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
         return row
     ldp_dir, data = None, ldp_data(args, task)
     retrieval = planner.startswith("nn")
+    ldp_base, plan_samples = ldp_variant(planner) if planner.startswith("ldp") else (planner, None)
     if planner.startswith("ldp") or retrieval:  # nn retrieves with the no-goal LDP's IDM, from its data
-        ldp_dir = train_ldp_for(ckpt, ldp_settings(args, planner == "ldp", task), ident["wm_id"], data)
+        ldp_dir = train_ldp_for(ckpt, ldp_settings(args, ldp_base == "ldp", task), ident["wm_id"], data)
     # LDP runs H_a model steps per plan; random actions on an LDP task take the same H_a per "plan",
     # so both run the same budget.
     execute = want["ldp"]["execute"] if "ldp" in want else want.get("execute")
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if planner.startswith("ldp") else
                          "nn" if retrieval else planner, protocol=protocol,
-                         nn_data=str(data) if retrieval and data is not None else None,
+                         nn_data=str(data) if retrieval and data is not None else None, ldp_samples=plan_samples,
                          **nn_options(planner),
                          episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
@@ -230,6 +235,15 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
         keep_loss_curve(ldp_dir, key)
     keep_row("planning", key, row)
     return row
+
+
+def ldp_variant(planner: str) -> tuple[str, int | None]:
+    """An LDP row name ``ldp[-nogoal][-k<K>]``: the trained planner it uses and the plans sampled per
+    replanning (``-k<K>``: K, their medoid executed; ``None``: one, the planner's own)."""
+    m = re.fullmatch(r"(ldp(?:-nogoal)?)(?:-k(\d+))?", planner)
+    if m is None:
+        raise ValueError(f"{planner!r} is not an LDP row name (ldp, ldp-nogoal, with -k<K> for K sampled plans)")
+    return m.group(1), None if m.group(2) is None else int(m.group(2))
 
 
 def nn_options(planner: str) -> dict[str, Any]:
@@ -275,7 +289,8 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     out = []
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
-            [p for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on] + \
+            [p + k for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on
+             for k in [""] + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
             ["nn" + ("" if m == "frame" else f"-{m}") + ("-rel" if m == "probe" and args.nn_label == "relative"
                                                           else "") + ("-replay" if args.nn_replay else "")
              + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
@@ -324,6 +339,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-data", nargs="*", default=[], metavar="TASK=PATH",
                    help="train LDP on this dataset of the task (e.g. more demos, `tcwm merge`) instead of the world "
                         "model's own; its token cache must exist (`tcwm embed`)")
+    p.add_argument("--ldp-samples", nargs="*", type=int, default=[], metavar="K",
+                   help="also LDP rows that sample K plans per replanning and execute their medoid "
+                        "(rows `ldp[-nogoal]-k<K>`; the same trained planner)")
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",

@@ -12,7 +12,7 @@ import torch
 from conftest import make_episode, write_dot_dataset
 
 from agents.diffusion import InverseDynamics, LatentPlanner
-from agents.ldp import LDPAgent, LDPConfig, _latent_dims, train_ldp
+from agents.ldp import LDPAgent, LDPConfig, _latent_dims, medoid_index, train_ldp
 from agents.ldp_data import build_ldp_data
 from tcwm_gym.data import DatasetWriter
 from tcwm_gym.data.dataset import OfflineDataset
@@ -122,6 +122,34 @@ def test_execute_is_chosen_at_load_time_without_changing_the_plan(setup):
     np.testing.assert_array_equal(short.plan_latents(z0, zg), trained.plan_latents(z0, zg))  # same weights, noise
     with pytest.raises(ValueError, match="execute"):
         LDPAgent.load(root / "ldp", wm, execute=TINY.horizon + 1)
+
+
+def test_medoid_is_the_sample_nearest_the_others():
+    plans = torch.tensor([[[0.0, 0.0]], [[1.0, 0.0]], [[0.9, 0.1]], [[5.0, 5.0]]])
+    assert medoid_index(plans) == 2  # summed distance: 7.9, 7.2, 7.1, 21.4
+    assert medoid_index(plans[:1]) == 0
+
+
+def test_several_plan_samples_execute_one_of_them_and_one_sample_is_the_old_plan(setup):
+    root, _, _, wm, _ = setup
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    one = LDPAgent.load(root / "ldp", wm, seed=3)
+    also_one = LDPAgent.load(root / "ldp", wm, seed=3, plan_samples=1)
+    many = LDPAgent.load(root / "ldp", wm, seed=3, plan_samples=8)
+    assert many.config.plan_samples == 8 and one.config.plan_samples == 1
+    np.testing.assert_array_equal(also_one.plan_latents(z0, zg), one.plan_latents(z0, zg))
+    # The medoid is one of the 8 plans drawn from the same noise stream (the sampler's own batch of 8).
+    torch_gen = torch.Generator().manual_seed(3)
+    c_now = many.condition(z0)[None].expand(8, -1)
+    c_goal = many.condition(zg)[None].expand(8, -1)
+    drawn = many.schedule.sample(lambda x, t: many.planner(x, t, c_now, c_goal), (8, TINY.horizon, 16),
+                                 generator=torch_gen, clip=TINY.latent_clip)
+    chosen = many.plan_latents(z0, zg)
+    assert chosen.shape == (TINY.horizon, 16)
+    np.testing.assert_array_equal(chosen, drawn[medoid_index(drawn)])
+    assert many.act(z0, zg).shape == (TINY.execute, wm.frameskip * wm.action_dim)
+    with pytest.raises(ValueError, match="plan_samples"):
+        LDPAgent.load(root / "ldp", wm, plan_samples=0)
 
 
 def test_save_load_round_trip_gives_identical_actions(setup, tmp_path):

@@ -246,6 +246,17 @@ def test_a_run_with_other_settings_does_not_reuse_finished_episodes(tmp_path, wa
         == [99, 100]
 
 
+def test_ldp_samples_are_for_the_ldp_planner_and_absent_from_the_default_fingerprint(tmp_path, wall_checkpoint):
+    from agents.plan_eval import _fingerprint
+
+    ckpt, _ = wall_checkpoint
+    assert "ldp_samples" not in _fingerprint(PlanEvalConfig(checkpoint=str(ckpt), planner="ldp", ldp="d"))
+    assert _fingerprint(PlanEvalConfig(checkpoint=str(ckpt), planner="ldp", ldp="d", ldp_samples=8))["ldp_samples"] == 8
+    for planner, k in (("nn", 8), ("ldp", 0)):
+        with pytest.raises(ValueError, match="--ldp-samples"):
+            PlanEvalConfig(checkpoint=str(ckpt), planner=planner, ldp="d", ldp_samples=k)
+
+
 def test_a_rebuilt_checkpoint_at_the_same_path_does_not_reuse_episodes(tmp_path, wall_checkpoint):
     import shutil
 

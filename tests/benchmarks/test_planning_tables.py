@@ -200,6 +200,25 @@ def test_ldp_rows_record_the_ldp_settings_not_cems(results, wm_runs):
     assert len(list((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))) == len(ldp_dirs) + 1
 
 
+def test_ldp_plan_samples_are_rows_of_their_own_on_the_same_trained_planner(results, wm_runs):
+    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
+            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6"]
+    args = planning.parser().parse_args([*base, "--no-ldp-goal", "--ldp-samples", "1", "4", "--methods", "tcwm",
+                                         "--seeds", "0", "--baselines", "random", "--protocol", "strict"])
+    assert [c[2] for c in planning.cells(args)] == ["ldp-nogoal", "ldp-nogoal-k4", "random"]  # K = 1 is the plain row
+    plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
+    dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    r = planning.run_row("wall", "strict", "ldp-nogoal-k4", "tcwm", 0, args)
+    assert r["planner"] == "ldp-nogoal-k4" and r["settings_id"] == plain["settings_id"]  # one group with random
+    assert "plan_samples=4" in r["settings"] and "plan_samples" not in plain["settings"]
+    assert sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == dirs  # no second training
+    summary = wm_runs / "wall" / "tcwm-s0" / f"plan-strict-ldp-nogoal-k4-{r['settings_id']}" / "summary.json"
+    assert json.loads(summary.read_text())["config"]["ldp_samples"] == 4  # as run
+    assert planning.ldp_variant("ldp-k16") == ("ldp", 16) and planning.ldp_variant("ldp") == ("ldp", None)
+    with pytest.raises(ValueError, match="LDP row name"):
+        planning.ldp_variant("ldp-nogoal-x")
+
+
 def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
     from tcwm_gym.data.embed import embed_dataset
     from tcwm_gym.encoders import load_encoder
