@@ -61,6 +61,13 @@ def test_summary_gives_mean_std_over_seeds_and_the_pooled_wilson_interval():
     assert summ["dinowm"]["success_over_seeds"] == "0.00 ± nan (n=1)" and summ["dinowm"]["ci95_high"] > 0
 
 
+def test_a_several_plan_ldp_row_sits_right_after_its_one_plan_row():
+    names = ["random", "ldp-nogoal-k16", "nn", "ldp-nogoal-k4", "ldp-nogoal", "ldp"]
+    rows = [{**_row("tcwm", 0, 1, 0.1, protocol="strict", planner=n), "task": "lift"} for n in names]
+    assert [r["planner"] for r in sorted(rows, key=planning_tables.order)] == [
+        "ldp", "ldp-nogoal", "ldp-nogoal-k4", "ldp-nogoal-k16", "nn", "random"]
+
+
 def test_max_load_counts_the_load_at_the_end_of_a_row():
     """A row started on a quiet machine and finished on a busy one is not reported as quiet."""
     quiet_start = {**_row("tcwm", 0, 1, 1.0), "load1_start": 0.7, "load1": 0.7, "load1_end": 4.21}
