@@ -105,8 +105,8 @@ class LDPConfig:
     """Torch device for training and sampling."""
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "execute", "plan_samples", "diffusion_steps", "planner_hidden", "planner_depth", "idm_hidden",
-                     "idm_depth", "steps", "batch_size"):
+        for name in ("horizon", "execute", "plan_samples", "diffusion_steps", "planner_hidden", "planner_depth",
+                     "idm_hidden", "idm_depth", "steps", "batch_size"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"LDPConfig.{name}={getattr(self, name)} must be >= 1")
         if self.latent_clip <= 0:
@@ -123,8 +123,6 @@ def medoid_index(plans: Tensor) -> int:
     DDPM samples spread around the demos' distribution; the medoid is the sample most of the others agree
     with, a mode-seeking choice that stays one of the samples (a mean of two modes would be neither).
     """
-    if plans.shape[0] == 1:
-        return 0
     flat = plans.flatten(1)
     return int(torch.cdist(flat, flat).sum(dim=1).argmin())
 

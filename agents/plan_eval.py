@@ -379,8 +379,7 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
     for key, default in (("ldp_samples", None), ("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False),
-                         ("nn_open_loop", False),
-                         ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
+                         ("nn_open_loop", False), ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
                          ("contact", None), ("start_velocity", "rest"), ("sampler", "task")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]

@@ -9,7 +9,6 @@ is the publication's (:data:`ANCHORS`), and are never mixed into ours.
 from __future__ import annotations
 
 import logging
-import re
 from pathlib import Path
 from typing import Any
 
@@ -72,10 +71,12 @@ def order(row: dict[str, Any]) -> tuple:
     """Table order: task (registry order), protocol, settings, planner, method, seed."""
     from tcwm_gym.tasks import TASKS
 
+    from benchmarks.planning import ldp_variant
+
     # An LDP row sampling K plans (`ldp-nogoal-k16`) sits right after its one-plan row.
-    base, _, k = row["planner"].rpartition("-k") if re.search(r"-k\d+$", row["planner"]) else (row["planner"], "", "0")
+    base, k = ldp_variant(row["planner"]) if row["planner"].startswith("ldp") else (row["planner"], None)
     return (rank(row["task"], list(TASKS)), rank(row["protocol"], PROTOCOLS), row["budget"],
-            rank(base, PLANNERS), int(k), rank(row["method"], METHODS), row["wm_seed"])
+            rank(base, PLANNERS), k or 0, rank(row["method"], METHODS), row["wm_seed"])
 
 
 def current(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
