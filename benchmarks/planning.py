@@ -113,7 +113,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
     All planners of a task share it, so its hash groups a model's rows with the random and
     oracle rows run beside them; the goal-image choice of LDP is in the planner's name.
     """
-    base = {"schema": SCHEMA, "protocol": protocol, "episodes": args.episodes, "seed": EPISODE_SEED,
+    base = {"schema": SCHEMA, "protocol": protocol, "episodes": args.episodes,
+            "seed": getattr(args, "episode_seed", EPISODE_SEED),
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
@@ -160,6 +161,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
     own.update(max_replans=st["max_replans"], max_steps=st["max_steps"], goal_source=st["goal_source"])
     cfg = summary["config"]
     own.update({k: cfg[k] for k, default in OWN_ROWS.items() if cfg.get(k, default) != default})
+    if cfg.get("seed", EPISODE_SEED) != EPISODE_SEED:  # fresh episodes: said where it differs, as the id does
+        own["episode_seed"] = cfg["seed"]
     return own
 
 
@@ -197,7 +200,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          "nn" if retrieval else planner, protocol=protocol,
                          nn_data=str(data) if retrieval and data is not None else None, ldp_samples=plan_samples,
                          **nn_options(planner),
-                         episodes=args.episodes, seed=EPISODE_SEED, max_steps=args.max_steps,
+                         episodes=args.episodes, seed=want["seed"], max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
                          iterations=want.get("iterations"), horizon=want.get("horizon"), execute=execute,
                          goal_h=want.get("goal_h", GOAL_H), alpha_proprio=want.get("alpha_proprio"),
@@ -271,7 +274,8 @@ def budget_label(want: dict[str, Any]) -> str:
         f"-ss{want['substeps']}" if "substeps" in want else "") + (
         f"-ct{want['contact']}" if "contact" in want else "") + (
         f"-sv{want['start_velocity']}" if "start_velocity" in want else "") + (
-        f"-sm{want['sampler']}" if "sampler" in want else "")
+        f"-sm{want['sampler']}" if "sampler" in want else "") + (
+        f"-es{want['seed']}" if want.get("seed", EPISODE_SEED) != EPISODE_SEED else "")
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
@@ -321,6 +325,9 @@ def parser() -> argparse.ArgumentParser:
                    help="planner baselines run beside the models (default: all; the flag with no values: none)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
     p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds 99 + k)")
+    p.add_argument("--episode-seed", type=int, default=EPISODE_SEED,
+                   help="seed of episode 0 (episode k: seed + k); another value gives rows of their own, on fresh "
+                        "starts and noise streams (budget label -es<seed>)")
     for name in ("samples", "topk", "iterations", "max-replans", "max-steps"):
         p.add_argument(f"--{name}", type=int, default=None, help="default: the protocol's")
     p.add_argument("--horizon", type=int, default=None, help="strict's CEM horizon (default 5; --time-plans too)")

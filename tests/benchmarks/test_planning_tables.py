@@ -428,3 +428,18 @@ def test_dinowm_samplers_are_rows_of_their_own(wm_runs, flag, key, suffix):
     assert want[key] == "dinowm"
     assert planning.settings_id(want) != planning.settings_id(planning.requested(clean, "dinowm", False))
     assert planning.budget_label(want).endswith(suffix)
+
+
+def test_another_episode_seed_is_rows_of_their_own_on_fresh_episodes(results, wm_runs):
+    clean = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs)])
+    fresh = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--episode-seed", "1000"])
+    base, want = planning.requested(clean, "strict", False), planning.requested(fresh, "strict", False)
+    assert base["seed"] == planning.EPISODE_SEED and want["seed"] == 1000
+    assert planning.settings_id(want) != planning.settings_id(base)
+    assert planning.budget_label(want).endswith("-es1000") and "-es" not in planning.budget_label(base)
+    args = planning.parser().parse_args([*TINY, "--wm-runs", str(wm_runs), "--protocol", "strict", "--cem-tasks",
+                                         "wall", "--methods", "tcwm", "--seeds", "0", "--episode-seed", "1000"])
+    row = planning.run_row("wall", "strict", "random", "none", 0, args)
+    assert "episode_seed=1000" in row["settings"]
+    with planning.episode_rows(f"wall-strict-random-none-s0-{row['settings_id']}").open() as fh:
+        assert [int(r["seed"]) for r in csv.DictReader(fh)] == list(range(1000, 1000 + row["episodes"]))
