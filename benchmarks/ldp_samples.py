@@ -24,7 +24,7 @@ from typing import Any
 from agents.common import wilson_interval
 from benchmarks.common import RESULTS, group_rows, kept_rows, write_results
 from benchmarks.planning import ldp_variant
-from benchmarks.planning_tables import current
+from benchmarks.planning_tables import current, max_load
 
 __all__ = ["sample_rows", "plot", "main"]
 
@@ -79,7 +79,7 @@ def sample_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                         "ci95_low": round(low, 4), "ci95_high": round(high, 4),
                         "time_per_plan_s": round(sum(float(r["time_per_plan_s"]) for r in use) / len(use), 3),
                         "env_steps_mean": round(sum(float(r["env_steps_mean"]) for r in use) / len(use), 1),
-                        "max_load1": max(float(r.get(x) or 0.0) for r in use for x in ("load1_start", "load1_end")),
+                        "max_load1": max_load(use),
                         "machine": _join([r["machine"] for r in use]), "commit": _join([r["commit"] for r in use]),
                         "settings": use[-1]["settings"]})
     return out
@@ -93,18 +93,19 @@ def plot(lines: list[dict[str, Any]], rows: list[dict[str, Any]], path: Path) ->
     fig = Figure(figsize=(9.0, 3.6))
     FigureCanvasAgg(fig)
     ax_s, ax_t = fig.subplots(1, 2)
-    for c, (key, sel) in enumerate(group_rows(lines, "task", "protocol", "planner", "method", "budget").items()):
-        ks = [int(x["plans_sampled"]) for x in sel]
-        p = [float(x["success"]) for x in sel]
-        err = [[a - float(x["ci95_low"]) for a, x in zip(p, sel)], [float(x["ci95_high"]) - a for a, x in zip(p, sel)]]
+    keys = ("task", "protocol", "planner", "method", "settings_id")
+    runs = group_rows(_ldp_rows(rows), "task", "protocol", "_base", "method", "settings_id")
+    for c, (key, sel) in enumerate(group_rows(lines, *keys).items()):
+        ks = [x["plans_sampled"] for x in sel]
+        p = [x["success"] for x in sel]
+        err = [[a - x["ci95_low"] for a, x in zip(p, sel)], [x["ci95_high"] - a for a, x in zip(p, sel)]]
         ax_s.errorbar(ks, p, yerr=err, color=f"C{c}", marker="o", capsize=3, label=f"{key[0]} {key[2]} (pooled)")
-        ldp = [r for r in _ldp_rows(rows) if (r["task"], r["protocol"], r["_base"], r["method"], r["settings_id"])
-               == (key[0], key[1], key[2], key[3], sel[0]["settings_id"])]
         for seed in sel[0]["seeds"].split():
-            mine = sorted((r["_k"], int(r["successes"]) / int(r["episodes"])) for r in ldp if str(r["wm_seed"]) == seed)
+            mine = sorted((r["_k"], int(r["successes"]) / int(r["episodes"])) for r in runs[key]
+                          if str(r["wm_seed"]) == seed)
             ax_s.plot([k for k, _ in mine], [s for _, s in mine], color=f"C{c}", alpha=0.35, lw=0.8)
-        ax_t.plot(ks, [float(x["time_per_plan_s"]) for x in sel], color=f"C{c}", marker="o")
-    ticks = sorted({int(x["plans_sampled"]) for x in lines})
+        ax_t.plot(ks, [x["time_per_plan_s"] for x in sel], color=f"C{c}", marker="o")
+    ticks = sorted({x["plans_sampled"] for x in lines})
     for ax, title in ((ax_s, "success (95 % Wilson; thin: one model seed)"),
                       (ax_t, "time per plan [s] (at the rows' loads)")):
         ax.set_xscale("log", base=2)

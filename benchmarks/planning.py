@@ -113,8 +113,7 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
     All planners of a task share it, so its hash groups a model's rows with the random and
     oracle rows run beside them; the goal-image choice of LDP is in the planner's name.
     """
-    base = {"schema": SCHEMA, "protocol": protocol, "episodes": args.episodes,
-            "seed": getattr(args, "episode_seed", EPISODE_SEED),
+    base = {"schema": SCHEMA, "protocol": protocol, "episodes": args.episodes, "seed": args.episode_seed,
             "max_replans": args.max_replans, "max_steps": args.max_steps}
     if args.perturb != "none":  # absent when clean, so clean rows keep their keys
         base["perturb"] = args.perturb
@@ -324,7 +323,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--baselines", nargs="*", choices=list(BASELINES), default=list(BASELINES),
                    help="planner baselines run beside the models (default: all; the flag with no values: none)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="world-model seeds")
-    p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds 99 + k)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per row (seeds --episode-seed + k)")
     p.add_argument("--episode-seed", type=int, default=EPISODE_SEED,
                    help="seed of episode 0 (episode k: seed + k); another value gives rows of their own, on fresh "
                         "starts and noise streams (budget label -es<seed>)")
