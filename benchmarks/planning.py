@@ -293,7 +293,7 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
             [p + k for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on
-             for k in [""] + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
+             for k in [""] * args.ldp_one_plan + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
             ["nn" + ("" if m == "frame" else f"-{m}") + ("-rel" if m == "probe" and args.nn_label == "relative"
                                                           else "") + ("-replay" if args.nn_replay else "")
              + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
@@ -348,6 +348,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-samples", nargs="*", type=int, default=[], metavar="K",
                    help="also LDP rows that sample K plans per replanning and execute their medoid "
                         "(rows `ldp[-nogoal]-k<K>`; the same trained planner)")
+    p.add_argument("--no-ldp-one-plan", dest="ldp_one_plan", action="store_false",
+                   help="skip the one-plan LDP rows, run only the --ldp-samples K rows (e.g. when a failing "
+                        "episode is long and the one-plan row is known)")
     p.add_argument("--no-ldp-nogoal", dest="ldp_nogoal", action="store_false",
                    help="skip the LDP run without the goal image")
     p.add_argument("--no-ldp-goal", dest="ldp_goal", action="store_false",

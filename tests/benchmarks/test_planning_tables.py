@@ -213,6 +213,9 @@ def test_ldp_plan_samples_are_rows_of_their_own_on_the_same_trained_planner(resu
     args = planning.parser().parse_args([*base, "--no-ldp-goal", "--ldp-samples", "1", "4", "--methods", "tcwm",
                                          "--seeds", "0", "--baselines", "random", "--protocol", "strict"])
     assert [c[2] for c in planning.cells(args)] == ["ldp-nogoal", "ldp-nogoal-k4", "random"]  # K = 1 is the plain row
+    only_k = planning.parser().parse_args([*base, "--no-ldp-goal", "--ldp-samples", "4", "--no-ldp-one-plan",
+                                           "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"])
+    assert [c[2] for c in planning.cells(only_k)] == ["ldp-nogoal-k4"]
     plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
     dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
     r = planning.run_row("wall", "strict", "ldp-nogoal-k4", "tcwm", 0, args)
