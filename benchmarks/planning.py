@@ -293,7 +293,7 @@ def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
         planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
             [p + k for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on
-             for k in [""] * args.ldp_one_plan + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
+             for k in ([""] if args.ldp_one_plan else []) + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
             ["nn" + ("" if m == "frame" else f"-{m}") + ("-rel" if m == "probe" and args.nn_label == "relative"
                                                           else "") + ("-replay" if args.nn_replay else "")
              + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
