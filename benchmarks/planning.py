@@ -287,16 +287,28 @@ def budget_label(want: dict[str, Any]) -> str:
     return f"n{v(want['samples'])}-i{v(want['iterations'])}-{reach}-{tail}"
 
 
+def _planners(args: argparse.Namespace, family: str) -> list[str]:
+    """The planner names of one family (``cem`` or ``ldp``) this invocation runs, in run order."""
+    if family == "cem":
+        return ["cem"] + (["waypoint"] if args.waypoint else [])
+    # One sampled plan ("") and the medoid of K sampled plans ("-kK") for each enabled goal variant.
+    sample_tags = ([""] if args.ldp_one_plan else []) + [f"-k{n}" for n in args.ldp_samples if n > 1]
+    variants = [name for name, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on]
+    names = [v + k for v in variants for k in sample_tags]
+    for lookup in args.ldp_nn:
+        name = "nn" + ("" if lookup == "frame" else f"-{lookup}")
+        name += "-rel" if lookup == "probe" and args.nn_label == "relative" else ""
+        name += "-replay" if args.nn_replay else ""
+        name += "-open" if args.nn_open_loop else ""
+        names.append(name)
+    return names
+
+
 def cells(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
     """``(task, protocol, planner, method, seed)`` of every row this invocation asks for, in run order."""
     out = []
     for family, tasks in (("cem", args.cem_tasks), ("ldp", args.ldp_tasks)):
-        planners = (["cem"] + (["waypoint"] if args.waypoint else [])) if family == "cem" else \
-            [p + k for p, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on
-             for k in ([""] if args.ldp_one_plan else []) + [f"-k{n}" for n in args.ldp_samples if n > 1]] + \
-            ["nn" + ("" if m == "frame" else f"-{m}") + ("-rel" if m == "probe" and args.nn_label == "relative"
-                                                          else "") + ("-replay" if args.nn_replay else "")
-             + ("-open" if args.nn_open_loop else "") for m in args.ldp_nn]
+        planners = _planners(args, family)
         for task in tasks:
             for protocol in args.protocol:
                 for seed in args.seeds:
