@@ -53,6 +53,8 @@ log = logging.getLogger(__name__)
 
 WEIGHTS, CONFIG = "ldp.pt", "ldp.json"
 STATE = "train_state.pt"
+SELECTIONS = ("medoid", "model")
+"""How one of several sampled plans is chosen (:attr:`LDPConfig.plan_select`)."""
 """The resumable training state, next to the outputs while training runs (removed when it completes)."""
 
 
@@ -73,6 +75,9 @@ class LDPConfig:
     plan_samples: int = 1
     """Plans sampled per replanning; above 1 the medoid is executed (the plan with the least summed L2
     distance to the others), a choice made at evaluation like H_a."""
+    plan_select: Literal["medoid", "model"] = "medoid"
+    """Which of plan_samples plans runs: their medoid, or the one whose decoded actions the world model
+    predicts to reach its executed latents most closely (model-checked; an evaluation choice)."""
     latent_clip: float = 5.0
     """Bound on the denoised latent estimate, in training std units (DDPM sample clipping)."""
     goal_conditioned: bool = True
@@ -113,6 +118,8 @@ class LDPConfig:
             raise ValueError(f"LDPConfig.latent_clip={self.latent_clip} must be > 0")
         if self.condition not in CONDITIONS:
             raise ValueError(f"LDPConfig.condition={self.condition!r}; use 'plan' or 'patches'")
+        if self.plan_select not in SELECTIONS:
+            raise ValueError(f"LDPConfig.plan_select={self.plan_select!r}; use one of {', '.join(SELECTIONS)}")
         if self.execute > self.horizon:
             raise ValueError(f"LDPConfig.execute={self.execute} exceeds horizon={self.horizon}; lower --execute")
 
@@ -189,8 +196,8 @@ class LDPAgent:
 
     # -- sampling -----------------------------------------------------------------
     @torch.no_grad()
-    def plan_latents(self, z_now: Any, z_goal: Any = None) -> Tensor:
-        """Sampled future planning latents ``(H_p, d')`` (normalised), denoised from ``N(0, I)``."""
+    def sample_plans(self, z_now: Any, z_goal: Any = None) -> Tensor:
+        """``plan_samples`` sampled future planning latents ``(K, H_p, d')`` (normalised), denoised from ``N(0, I)``."""
         c_now = self.condition(as_single(z_now))[None]
         c_goal = None
         if self.config.goal_conditioned:
@@ -201,25 +208,60 @@ class LDPAgent:
         c_now = c_now.expand(k, -1)
         c_goal = None if c_goal is None else c_goal.expand(k, -1)
         shape = (k, self.config.horizon, len(self.dims))
-        plans = self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
-                                     clip=self.config.latent_clip, device=self.device)
+        return self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
+                                    clip=self.config.latent_clip, device=self.device)
+
+    def plan_latents(self, z_now: Any, z_goal: Any = None) -> Tensor:
+        """One plan ``(H_p, d')``: the only sample, or the medoid of ``plan_samples``."""
+        plans = self.sample_plans(z_now, z_goal)
         return plans[medoid_index(plans)]
 
     @torch.no_grad()
     def decode_actions(self, z_now: Tensor, plan: Tensor) -> Tensor:
-        """IDM actions ``(H_p, fs * A)`` for the pairs ``(z_now, plan[0]), (plan[0], plan[1]), ...``."""
-        zk = torch.cat([z_now[None], plan[:-1]])
+        """IDM actions ``(..., H_p, fs * A)`` for the pairs ``(z_now, plan[0]), (plan[0], plan[1]), ...``.
+
+        ``plan`` is one plan ``(H_p, d')`` or a batch ``(K, H_p, d')`` decoded in one chain.
+        """
+        lead = plan.shape[:-2]
+        start = z_now.expand(*lead, 1, z_now.shape[-1])
+        zk = torch.cat([start, plan[..., :-1, :]], dim=-2).reshape(-1, plan.shape[-1])
         width = self.idm.action_width
-        return self.schedule.sample(lambda a, t: self.idm(a, t, zk, plan), (plan.shape[0], width),
+        nxt = plan.reshape(-1, plan.shape[-1])
+        acts = self.schedule.sample(lambda a, t: self.idm(a, t, zk, nxt), (nxt.shape[0], width),
                                     generator=self.generator, clip=1.0, device=self.device)
+        return acts.reshape(*plan.shape[:-1], width)
+
+    @torch.no_grad()
+    def model_errors(self, z_now: Any, plans: Tensor, actions: Tensor) -> Tensor:
+        """How far the world model predicts each plan's actions land from its latents: ``(K,)``.
+
+        Args:
+            z_now: the current per-patch latent ``(N, d)``.
+            plans: the executed part of each plan ``(K, H, d')`` (normalised planning latents).
+            actions: their decoded actions ``(K, H, fs * A)`` in ``[-1, 1]``.
+
+        Returns:
+            The mean squared gap between imagined and planned latents, per plan.
+        """
+        z = torch.as_tensor(as_single(z_now), dtype=torch.float32, device=self.wm.device)
+        hist = z.expand(plans.shape[0], 1, *z.shape)
+        imagined = self.wm.rollout(hist, actions.clamp(-1.0, 1.0).to(self.wm.device))
+        return (self.features(imagined.to(self.device)) - plans).pow(2).mean(dim=(1, 2))
 
     def act(self, z_now: Any, z_goal: Any = None) -> np.ndarray:
         """Plan from ``z_now`` and return the ``H_a`` model steps to execute, ``(H_a, fs * A)`` in ``[-1, 1]``."""
         t0 = time.perf_counter()
-        plan = self.plan_latents(z_now, z_goal)
+        plans = self.sample_plans(z_now, z_goal)
         c_now = self.features(as_single(z_now))
+        h_a = self.config.execute
         # Only the first H_a pairs are decoded: the rest of the plan is never executed.
-        acts = self.decode_actions(c_now, plan[: self.config.execute])
+        if self.config.plan_select == "model" and plans.shape[0] > 1:
+            # Every sample's executed part is decoded and imagined; the one the model says its actions
+            # realise runs.
+            candidates = self.decode_actions(c_now, plans[:, :h_a])
+            acts = candidates[int(self.model_errors(z_now, plans[:, :h_a], candidates).argmin())]
+        else:
+            acts = self.decode_actions(c_now, plans[medoid_index(plans)][:h_a])
         self.plan_times.append(time.perf_counter() - t0)
         return acts.clamp(-1.0, 1.0).cpu().numpy().astype(np.float32)
 
@@ -247,12 +289,13 @@ class LDPAgent:
 
     @classmethod
     def load(cls, path: str | Path, wm: Any, seed: int = 0, device: str | None = None,
-             execute: int | None = None, plan_samples: int | None = None) -> "LDPAgent":
+             execute: int | None = None, plan_samples: int | None = None,
+             plan_select: str | None = None) -> "LDPAgent":
         """Load an agent saved by :func:`train_ldp` / :meth:`save` (a directory) for world model ``wm``.
 
         ``execute`` overrides the trained H_a: the weights do not depend on it (training sees whole
         windows), so how much of each plan runs before replanning is an evaluation choice; so is
-        ``plan_samples``, the plans sampled per replanning (their medoid runs).
+        ``plan_samples``, the plans sampled per replanning, and ``plan_select``, how one of them is chosen.
 
         Raises:
             CheckpointError: missing files, or an LDP trained on another world model's latents.
@@ -263,7 +306,8 @@ class LDPAgent:
         meta = json.loads((path / CONFIG).read_text())
         cfg_dict = dict(meta["config"], **({"device": device} if device else {}),
                         **({"execute": int(execute)} if execute is not None else {}),
-                        **({"plan_samples": int(plan_samples)} if plan_samples is not None else {}))
+                        **({"plan_samples": int(plan_samples)} if plan_samples is not None else {}),
+                        **({"plan_select": plan_select} if plan_select is not None else {}))
         cfg = LDPConfig(**cfg_dict)
         width = int(wm.frameskip) * int(wm.action_dim)
         if (meta["action_width"], meta["frameskip"], meta["latent_dim"]) != (width, wm.frameskip, int(wm.latent_dim)):

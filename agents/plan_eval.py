@@ -88,6 +88,8 @@ class PlanEvalConfig:
     """Folder of a trained LDP planner (`--planner ldp` and `nn`)."""
     ldp_samples: int | None = None
     """ldp: plans sampled per replanning, their medoid executed; None: the planner's own (1)."""
+    ldp_select: Literal["medoid", "model"] = "medoid"
+    """ldp: which sampled plan runs: the medoid, or the one the world model predicts its decoded actions realise."""
     nn_data: str | None = None
     """nn: dataset whose successful episodes are retrieved; None: the checkpoint's training dataset."""
     nn_mode: Literal["frame", "demo", "actions", "probe"] = "frame"
@@ -166,6 +168,9 @@ class PlanEvalConfig:
         if self.ldp_samples is not None and (self.planner != "ldp" or self.ldp_samples < 1):
             raise ValueError(f"--ldp-samples {self.ldp_samples}: a count >= 1, for --planner ldp only "
                              "(the other planners sample no latent plans)")
+        if self.ldp_select != "medoid" and (self.planner != "ldp" or (self.ldp_samples or 1) < 2):
+            raise ValueError(f"--ldp-select {self.ldp_select} chooses among sampled plans: use it with --planner ldp "
+                             "and --ldp-samples K >= 2")
 
 
 def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, run_seed: int) -> Any:
@@ -187,7 +192,7 @@ def _make_agent(cfg: PlanEvalConfig, st: ProtocolSettings, wm: Any, env: Any, ru
         return cem if cfg.planner == "cem" else _waypoint_agent(cfg, wm, cem)
     from agents.ldp import LDPAgent
 
-    ldp = LDPAgent.load(cfg.ldp, wm, execute=cfg.execute, plan_samples=cfg.ldp_samples)
+    ldp = LDPAgent.load(cfg.ldp, wm, execute=cfg.execute, plan_samples=cfg.ldp_samples, plan_select=cfg.ldp_select)
     return ldp if cfg.planner == "ldp" else _retrieval_agent(cfg, wm, ldp)
 
 
@@ -378,9 +383,9 @@ def _fingerprint(cfg: PlanEvalConfig) -> dict[str, Any]:
     ckpt = Path(cfg.checkpoint)
     fields = {k: v for k, v in asdict(cfg).items() if k not in ("episodes", "out", "episode_log", "threads",
                                                                  "strip_episodes")}
-    for key, default in (("ldp_samples", None), ("nn_data", None), ("nn_mode", "frame"), ("nn_replay", False),
-                         ("nn_open_loop", False), ("nn_label", "object"), ("proprio_dims", "all"), ("substeps", None),
-                         ("contact", None), ("start_velocity", "rest"), ("sampler", "task")):
+    for key, default in (("ldp_samples", None), ("ldp_select", "medoid"), ("nn_data", None), ("nn_mode", "frame"),
+                         ("nn_replay", False), ("nn_open_loop", False), ("nn_label", "object"), ("proprio_dims", "all"),
+                         ("substeps", None), ("contact", None), ("start_velocity", "rest"), ("sampler", "task")):
         if fields[key] == default:  # absent unless set, so logs written before the field still resume
             del fields[key]
     # The header hash tells a rebuilt checkpoint at the same path (same size) from the one the log was run with.

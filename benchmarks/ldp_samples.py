@@ -23,7 +23,7 @@ from typing import Any
 
 from agents.common import wilson_interval
 from benchmarks.common import RESULTS, group_rows, kept_rows, write_results
-from benchmarks.planning import ldp_variant
+from benchmarks.planning import ldp_selection, ldp_variant
 from benchmarks.planning_tables import current, max_load
 
 __all__ = ["sample_rows", "plot", "main"]
@@ -43,6 +43,8 @@ def _ldp_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         try:
             base, k = ldp_variant(r["planner"])
         except ValueError:  # not an LDP row (CEM, retrieval, random actions, ...)
+            continue
+        if ldp_selection(r["planner"]) != "medoid":  # K is compared at one choice rule, the medoid
             continue
         out.append({**r, "_base": base, "_k": k or 1})
     return out

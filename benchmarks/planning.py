@@ -12,7 +12,8 @@ protocol (:mod:`agents.protocols`) and world-model seed it evaluates:
 
 * ``cem`` (CEM tasks) or ``ldp`` / ``ldp-nogoal`` (LDP tasks; the LDP paper's planner is not
   goal-conditioned, so it runs with and without the goal image) on each world model; ``ldp[-nogoal]-k<K>``
-  with ``--ldp-samples K``: the same planner sampling K plans per replanning and executing their medoid;
+  with ``--ldp-samples K``: the same planner sampling K plans per replanning and executing their medoid
+  (``-k<K>-mc`` with ``--ldp-select model``: the plan the world model says its decoded actions realise);
 * ``nn`` / ``nn-demo`` / ``nn-actions`` / ``nn-probe`` with ``--ldp-nn frame demo actions probe`` (LDP
   tasks): the no-goal LDP's inverse dynamics tracking the next latents of the nearest training frame,
   or of one training demo followed forward, chosen by its first frame, by the first actions or by the
@@ -145,6 +146,8 @@ def used_settings(planner: str, summary: dict[str, Any], ldp: dict[str, Any] | N
             own["execute"] = summary["config"]["execute"]
         if summary["config"].get("ldp_samples") is not None:  # plans sampled per replanning, as evaluated
             own["plan_samples"] = summary["config"]["ldp_samples"]
+        if summary["config"].get("ldp_select", "medoid") != "medoid":  # the choice among them, where not the medoid
+            own["plan_select"] = summary["config"]["ldp_select"]
     elif planner == "random":
         own = {"execute": st["execute"]}
     else:
@@ -198,6 +201,7 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     cfg = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp" if planner.startswith("ldp") else
                          "nn" if retrieval else planner, protocol=protocol,
                          nn_data=str(data) if retrieval and data is not None else None, ldp_samples=plan_samples,
+                         ldp_select=ldp_selection(planner) if planner.startswith("ldp") else "medoid",
                          **nn_options(planner),
                          episodes=args.episodes, seed=want["seed"], max_steps=args.max_steps,
                          max_replans=args.max_replans, samples=want.get("samples"), topk=want.get("topk"),
@@ -239,13 +243,24 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
     return row
 
 
+LDP_ROW = re.compile(r"(ldp(?:-nogoal)?)(?:-k(\d+)(-mc)?)?")
+"""An LDP row name: the trained planner, ``-k<K>`` plans sampled per replanning, ``-mc`` model-checked choice."""
+
+
 def ldp_variant(planner: str) -> tuple[str, int | None]:
-    """An LDP row name ``ldp[-nogoal][-k<K>]``: the trained planner it uses and the plans sampled per
-    replanning (``-k<K>``: K, their medoid executed; ``None``: one, the planner's own)."""
-    m = re.fullmatch(r"(ldp(?:-nogoal)?)(?:-k(\d+))?", planner)
+    """An LDP row name ``ldp[-nogoal][-k<K>[-mc]]``: the trained planner it uses and the plans sampled per
+    replanning (``-k<K>``: K, one of them executed; ``None``: one, the planner's own)."""
+    m = LDP_ROW.fullmatch(planner)
     if m is None:
-        raise ValueError(f"{planner!r} is not an LDP row name (ldp, ldp-nogoal, with -k<K> for K sampled plans)")
+        raise ValueError(f"{planner!r} is not an LDP row name (ldp, ldp-nogoal, with -k<K> for K sampled plans "
+                         "and -mc for the model-checked choice among them)")
     return m.group(1), None if m.group(2) is None else int(m.group(2))
+
+
+def ldp_selection(planner: str) -> str:
+    """How an LDP row chooses among its sampled plans: ``model`` (``-mc``) or ``medoid``."""
+    ldp_variant(planner)  # the name is an LDP row's
+    return "model" if planner.endswith("-mc") else "medoid"
 
 
 def nn_options(planner: str) -> dict[str, Any]:
@@ -292,7 +307,8 @@ def _planners(args: argparse.Namespace, family: str) -> list[str]:
     if family == "cem":
         return ["cem"] + (["waypoint"] if args.waypoint else [])
     # One sampled plan ("") and the medoid of K sampled plans ("-kK") for each enabled goal variant.
-    sample_tags = ([""] if args.ldp_one_plan else []) + [f"-k{n}" for n in args.ldp_samples if n > 1]
+    mc = "-mc" if args.ldp_select == "model" else ""
+    sample_tags = ([""] if args.ldp_one_plan else []) + [f"-k{n}{mc}" for n in args.ldp_samples if n > 1]
     variants = [name for name, on in (("ldp", args.ldp_goal), ("ldp-nogoal", args.ldp_nogoal)) if on]
     names = [v + k for v in variants for k in sample_tags]
     for lookup in args.ldp_nn:
@@ -360,6 +376,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-samples", nargs="*", type=int, default=[], metavar="K",
                    help="also LDP rows that sample K plans per replanning and execute their medoid "
                         "(rows `ldp[-nogoal]-k<K>`; the same trained planner)")
+    p.add_argument("--ldp-select", default="medoid", choices=["medoid", "model"],
+                   help="how the --ldp-samples K rows choose among their plans: the medoid, or the plan whose "
+                        "decoded actions the world model predicts to realise it most closely (rows `...-k<K>-mc`)")
     p.add_argument("--no-ldp-one-plan", dest="ldp_one_plan", action="store_false",
                    help="skip the one-plan LDP rows, run only the --ldp-samples K rows (e.g. when a failing "
                         "episode is long and the one-plan row is known)")

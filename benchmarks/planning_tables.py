@@ -73,10 +73,12 @@ def order(row: dict[str, Any]) -> tuple:
 
     from benchmarks.planning import ldp_variant
 
-    # An LDP row sampling K plans (`ldp-nogoal-k16`) sits right after its one-plan row.
+    # An LDP row sampling K plans (`ldp-nogoal-k16`) sits right after its one-plan row, its model-checked
+    # twin (`-mc`) after it.
     base, k = ldp_variant(row["planner"]) if row["planner"].startswith("ldp") else (row["planner"], None)
     return (rank(row["task"], list(TASKS)), rank(row["protocol"], PROTOCOLS), row["budget"],
-            rank(base, PLANNERS), k or 0, rank(row["method"], METHODS), row["wm_seed"])
+            rank(base, PLANNERS), k or 0, row["planner"].endswith("-mc"), rank(row["method"], METHODS),
+            row["wm_seed"])
 
 
 def current(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

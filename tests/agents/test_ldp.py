@@ -152,6 +152,54 @@ def test_several_plan_samples_execute_one_of_them_and_one_sample_is_the_old_plan
         LDPAgent.load(root / "ldp", wm, plan_samples=0)
 
 
+def test_batched_decoding_of_one_plan_is_the_single_decoding(setup):
+    root, _, _, wm, _ = setup
+    agent = LDPAgent.load(root / "ldp", wm, seed=5)
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    plan = agent.plan_latents(z0, zg)
+    c_now = agent.features(z0)
+    agent.reset(6)
+    single = agent.decode_actions(c_now, plan)
+    agent.reset(6)
+    batched = agent.decode_actions(c_now, plan[None])
+    assert single.shape == (TINY.horizon, 4) and batched.shape == (1, TINY.horizon, 4)
+    np.testing.assert_array_equal(batched[0], single)
+
+
+def test_model_errors_vanish_on_the_world_models_own_imagination(setup):
+    root, _, _, wm, _ = setup
+    agent = LDPAgent.load(root / "ldp", wm, seed=0)
+    z0 = _z(wm, 0)
+    acts = torch.rand(3, 2, 4, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    imagined = agent.features(wm.rollout(z0.expand(3, 1, *z0.shape), acts))
+    err = agent.model_errors(z0, imagined.clone(), acts)
+    assert err.shape == (3,) and float(err.max()) < 1e-8
+    off = imagined.clone()
+    off[1] += 0.5  # plan 1 asks for latents its actions do not reach
+    err = agent.model_errors(z0, off, acts)
+    assert float(err[1]) == pytest.approx(0.25, rel=1e-4) and float(err[[0, 2]].max()) < 1e-8
+
+
+def test_model_selection_runs_the_sample_the_world_model_says_its_actions_realise(setup):
+    root, _, _, wm, _ = setup
+    z0, zg = _z(wm, 0), _z(wm, 1)
+    agent = LDPAgent.load(root / "ldp", wm, seed=3, plan_samples=8, plan_select="model")
+    assert agent.config.plan_select == "model"
+    h_a = TINY.execute
+    agent.reset(3)  # the same noise stream act draws from: 8 plans, then their 8 decodings in one chain
+    plans = agent.sample_plans(z0, zg)[:, :h_a]
+    candidates = agent.decode_actions(agent.features(z0), plans)
+    err = agent.model_errors(z0, plans, candidates)
+    agent.reset(3)
+    chosen = agent.act(z0, zg)
+    np.testing.assert_array_equal(chosen, candidates[int(err.argmin())].clamp(-1, 1).numpy())
+    agent.reset(3)
+    medoid = LDPAgent.load(root / "ldp", wm, seed=3, plan_samples=8).act(z0, zg)
+    assert not np.array_equal(medoid, chosen) or int(err.argmin()) == medoid_index(agent.sample_plans(z0, zg))
+    with pytest.raises(ValueError, match="plan_select"):
+        LDPAgent.load(root / "ldp", wm, plan_select="best")
+
+
 def test_save_load_round_trip_gives_identical_actions(setup, tmp_path):
     _, _, _, wm, _ = setup
     torch.manual_seed(4)

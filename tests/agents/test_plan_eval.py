@@ -257,6 +257,18 @@ def test_ldp_samples_are_for_the_ldp_planner_and_absent_from_the_default_fingerp
             PlanEvalConfig(checkpoint=str(ckpt), planner=planner, ldp="d", ldp_samples=k)
 
 
+def test_ldp_select_needs_several_ldp_samples_and_is_absent_from_the_default_fingerprint(tmp_path, wall_checkpoint):
+    from agents.plan_eval import _fingerprint
+
+    ckpt, _ = wall_checkpoint
+    assert "ldp_select" not in _fingerprint(PlanEvalConfig(checkpoint=str(ckpt), planner="ldp", ldp="d", ldp_samples=8))
+    picked = PlanEvalConfig(checkpoint=str(ckpt), planner="ldp", ldp="d", ldp_samples=8, ldp_select="model")
+    assert _fingerprint(picked)["ldp_select"] == "model"
+    for planner, k in (("ldp", None), ("ldp", 1), ("nn", None)):
+        with pytest.raises(ValueError, match="--ldp-select"):
+            PlanEvalConfig(checkpoint=str(ckpt), planner=planner, ldp="d", ldp_samples=k, ldp_select="model")
+
+
 def test_a_rebuilt_checkpoint_at_the_same_path_does_not_reuse_episodes(tmp_path, wall_checkpoint):
     import shutil
 

@@ -229,6 +229,26 @@ def test_ldp_plan_samples_are_rows_of_their_own_on_the_same_trained_planner(resu
         planning.ldp_variant("ldp-nogoal-x")
 
 
+def test_model_checked_ldp_rows_choose_by_the_world_model_on_the_same_trained_planner(results, wm_runs):
+    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
+            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6"]
+    args = planning.parser().parse_args([*base, "--no-ldp-goal", "--ldp-samples", "4", "--no-ldp-one-plan",
+                                         "--ldp-select", "model", "--methods", "tcwm", "--seeds", "0", "--baselines",
+                                         "--protocol", "strict"])
+    assert [c[2] for c in planning.cells(args)] == ["ldp-nogoal-k4-mc"]
+    medoid = planning.run_row("wall", "strict", "ldp-nogoal-k4", "tcwm", 0, args)
+    dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    r = planning.run_row("wall", "strict", "ldp-nogoal-k4-mc", "tcwm", 0, args)
+    assert r["settings_id"] == medoid["settings_id"] and sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) == dirs
+    assert "plan_select=model" in r["settings"] and "plan_select" not in medoid["settings"]
+    summary = wm_runs / "wall" / "tcwm-s0" / f"plan-strict-ldp-nogoal-k4-mc-{r['settings_id']}" / "summary.json"
+    assert json.loads(summary.read_text())["config"]["ldp_select"] == "model"
+    assert planning.ldp_variant("ldp-nogoal-k64-mc") == ("ldp-nogoal", 64)
+    assert [planning.ldp_selection(n) for n in ("ldp-k8-mc", "ldp-k8", "ldp")] == ["model", "medoid", "medoid"]
+    with pytest.raises(ValueError, match="LDP row name"):
+        planning.ldp_variant("ldp-nogoal-mc")  # a choice among one plan
+
+
 def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
     from tcwm_gym.data.embed import embed_dataset
     from tcwm_gym.encoders import load_encoder
