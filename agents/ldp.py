@@ -40,7 +40,7 @@ from torch import Tensor
 
 from agents.common import as_single, split_frameskip
 from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
-from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data
+from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data, with_readout
 from agents.ldp_loss import write_loss_curve
 from agents.train_state import load_train_state, save_train_state
 from tcwm_gym.errors import CheckpointError
@@ -84,6 +84,9 @@ class LDPConfig:
     """Condition the planner on a goal latent (the episode's final frame, or a later frame with goal='future')."""
     goal: Literal["final", "future"] = "final"
     """Training goal of a window: the episode's final latent, or a uniformly drawn latent after the window."""
+    proprio_readout: bool = False
+    """Append a ridge readout of the standardised proprio (fitted on the planner's frames) to the pooled
+    planning latent, so the robot's own state (the gripper) weighs in a plan as much as the scene."""
     condition: Literal["plan", "patches"] = "plan"
     """Planner conditioning: the planned latent of the current frame, or all its patches flattened (N * d_z)."""
     planner_hidden: int = 512
@@ -158,12 +161,17 @@ class LDPAgent:
         dims: indices of the pooled latent used for planning.
         seed: seed of the sampling noise.
         cond_norm: standardisation of the flattened patch latents (``condition="patches"``).
+        readout: the proprio readout appended to the pooled latent (``proprio_readout``).
     """
 
     def __init__(self, wm: Any, planner: LatentPlanner, idm: InverseDynamics, config: LDPConfig,
-                 latent_norm: Normalizer, dims: np.ndarray, seed: int = 0, cond_norm: Normalizer | None = None) -> None:
+                 latent_norm: Normalizer, dims: np.ndarray, seed: int = 0, cond_norm: Normalizer | None = None,
+                 readout: np.ndarray | None = None) -> None:
         if config.condition == "patches" and cond_norm is None:
             raise ValueError("condition='patches' needs the patch standardisation (cond_norm)")
+        if config.proprio_readout and readout is None:
+            raise ValueError("proprio_readout=True needs the fitted readout")
+        self.readout = None if readout is None else np.asarray(readout, np.float32)
         self.wm, self.config, self.cond_norm = wm, config, cond_norm
         self.device = torch.device(config.device)
         self.planner, self.idm = planner.to(self.device).eval(), idm.to(self.device).eval()
@@ -184,7 +192,7 @@ class LDPAgent:
         """Normalised planning latents: per-patch ``(..., N, d)`` -> ``(..., d')``."""
         z = torch.as_tensor(z, dtype=torch.float32, device=self.device)
         f = z.mean(dim=-2)[..., torch.as_tensor(self.dims, device=self.device)]
-        return self.latent_norm(f)
+        return self.latent_norm(with_readout(f, self.readout))
 
     def condition(self, z: Any) -> Tensor:
         """The planner's conditioning of per-patch latents ``(..., N, d)``: :meth:`features`, or
@@ -207,7 +215,7 @@ class LDPAgent:
         k = self.config.plan_samples
         c_now = c_now.expand(k, -1)
         c_goal = None if c_goal is None else c_goal.expand(k, -1)
-        shape = (k, self.config.horizon, len(self.dims))
+        shape = (k, self.config.horizon, len(self.latent_norm.mean))
         return self.schedule.sample(lambda x, t: self.planner(x, t, c_now, c_goal), shape, generator=self.generator,
                                     clip=self.config.latent_clip, device=self.device)
 
@@ -279,6 +287,8 @@ class LDPAgent:
                  "latent_std": torch.from_numpy(self.latent_norm.std)}
         if self.cond_norm is not None:
             state.update(cond_mean=torch.from_numpy(self.cond_norm.mean), cond_std=torch.from_numpy(self.cond_norm.std))
+        if self.readout is not None:
+            state["readout"] = torch.from_numpy(self.readout)
         meta = {"config": dataclasses.asdict(self.config), "dims": self.dims.tolist(),
                 "action_width": self.idm.action_width, "task": self.wm.task, "method": self.wm.method,
                 "frameskip": self.wm.frameskip, "latent_dim": int(self.wm.latent_dim)}
@@ -324,13 +334,20 @@ class LDPAgent:
                 raise CheckpointError(f"{path}/{WEIGHTS} lacks the patch statistics its condition='patches' needs; "
                                       "retrain it")
             cond_norm = Normalizer(state["cond_mean"].numpy(), state["cond_std"].numpy())
-        planner = LatentPlanner(len(dims), cfg.horizon, cfg.goal_conditioned, cfg.planner_hidden, cfg.planner_depth,
+        readout = None
+        if cfg.proprio_readout:
+            if "readout" not in state:
+                raise CheckpointError(f"{path}/{WEIGHTS} lacks the proprio readout its proprio_readout=True needs; "
+                                      "retrain it")
+            readout = state["readout"].numpy()
+        plan_dim = len(state["latent_mean"])  # the pooled dims, plus the readout's
+        planner = LatentPlanner(plan_dim, cfg.horizon, cfg.goal_conditioned, cfg.planner_hidden, cfg.planner_depth,
                                 cond_dim=None if cond_norm is None else len(cond_norm.mean))
-        idm = InverseDynamics(len(dims), width, cfg.idm_hidden, cfg.idm_depth)
+        idm = InverseDynamics(plan_dim, width, cfg.idm_hidden, cfg.idm_depth)
         planner.load_state_dict(state["planner"])
         idm.load_state_dict(state["idm"])
         norm = Normalizer(state["latent_mean"].numpy(), state["latent_std"].numpy())
-        return cls(wm, planner, idm, cfg, norm, dims, seed=seed, cond_norm=cond_norm)
+        return cls(wm, planner, idm, cfg, norm, dims, seed=seed, cond_norm=cond_norm, readout=readout)
 
 
 def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig(), out: str | Path | None = None,
@@ -357,10 +374,10 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
     dims = _latent_dims(wm, config.latent)
     dev = torch.device(config.device)
     data: LDPData = build_ldp_data(wm, dataset, cache, dims, config.horizon, config.idm_all_episodes,
-                                   condition=config.condition)
+                                   condition=config.condition, proprio_readout=config.proprio_readout)
     torch.manual_seed(config.seed)
     gen = np.random.default_rng(config.seed)
-    d = len(dims)
+    d = data.latents.shape[1]  # the pooled dims, plus the proprio readout's
     z = torch.from_numpy(data.latents).to(dev)
     c = z if data.cond is None else torch.from_numpy(data.cond).to(dev)  # conditioning rows
     planner = LatentPlanner(d, config.horizon, config.goal_conditioned, config.planner_hidden,
@@ -422,7 +439,8 @@ def train_ldp(wm: Any, dataset: Any, cache: Any, config: LDPConfig = LDPConfig()
              metrics["planner_loss_first"], metrics["planner_loss"], metrics["idm_loss_first"],
              metrics["idm_loss"], metrics["time_s"])
     if out is not None:
-        agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed, cond_norm=data.cond_norm)
+        agent = LDPAgent(wm, planner, idm, config, data.latent_norm, dims, seed=config.seed, cond_norm=data.cond_norm,
+                         readout=data.readout)
         agent.save(out)
         write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2))
         write_loss_curve(hist, Path(out))

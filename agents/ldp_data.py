@@ -61,6 +61,9 @@ class LDPData:
     """Normalised conditioning rows of the same frames ``(F, N * d_z)`` (``None``: ``latents``)."""
     cond_norm: Normalizer | None = None
     """Standardisation of ``cond``, fitted on the planner episodes."""
+    readout: np.ndarray | None = None
+    """Ridge readout ``(d + 1, P')`` of the standardised proprio from the pooled latent, appended to it
+    before standardisation (``proprio_readout``); ``None``: the pooled latent alone."""
 
 
 def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
@@ -92,6 +95,39 @@ def pooled(z: torch.Tensor, dims: np.ndarray) -> np.ndarray:
     return z.mean(dim=-2)[:, torch.as_tensor(dims)].cpu().numpy().astype(np.float32)
 
 
+READOUT_RIDGE = 1e-3
+"""Ridge strength of the proprio readout, per fitted frame (the latent is well conditioned: R^2 ~ 0.9-1)."""
+
+
+def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """Ridge map ``(d + 1, P')`` from pooled latents ``(F, d)`` to standardised proprio ``(F, P)``.
+
+    The ridge acts on standardised latents (so its strength is scale-free) and the map is returned
+    in raw latent units: ``f @ W[:-1] + W[-1]``. Constant proprio dims (std < 1e-4 over the frames)
+    are dropped: they would be constant features.
+    """
+    x = np.asarray(latents, np.float64)
+    mu, sd = x.mean(0), np.maximum(x.std(0), 1e-6)
+    xs = (x - mu) / sd
+    y = np.asarray(proprio, np.float64)
+    keep = y.std(0) > 1e-4
+    y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)  # centred: the standardised map needs no bias
+    w = np.linalg.solve(xs.T @ xs + READOUT_RIDGE * len(xs) * np.eye(xs.shape[1]), xs.T @ y)
+    w_raw = w / sd[:, None]
+    return np.vstack([w_raw, -(mu @ w_raw)[None]]).astype(np.float32)
+
+
+def with_readout(f: Any, readout: np.ndarray | None) -> Any:
+    """Pooled latents ``(..., d)`` with the proprio readout appended: ``(..., d + P')`` (unchanged for None)."""
+    if readout is None:
+        return f
+    if isinstance(f, torch.Tensor):
+        w = torch.as_tensor(readout, dtype=f.dtype, device=f.device)
+        return torch.cat([f, f @ w[:-1] + w[-1]], dim=-1)
+    f = np.asarray(f, np.float32)
+    return np.concatenate([f, f @ readout[:-1] + readout[-1]], axis=-1).astype(np.float32)
+
+
 def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingCache, bool]:
     ds = dataset if isinstance(dataset, OfflineDataset) else OfflineDataset(dataset)
     if isinstance(cache, EmbeddingCache):
@@ -107,12 +143,15 @@ def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingC
 
 def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon: int,
                    idm_all_episodes: bool = False, condition: str = "plan",
-                   norms: tuple[Normalizer, Normalizer | None] | None = None) -> LDPData:
+                   norms: tuple[Normalizer, Normalizer | None] | None = None,
+                   proprio_readout: bool = False, readout: np.ndarray | None = None) -> LDPData:
     """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``.
 
     ``condition="patches"`` also builds the per-patch conditioning rows (``cond``). ``norms``
     (latent, patch standardisation) replaces the ones fitted here: a trained planner's own, so
-    held-out data is scaled as its training data was.
+    held-out data is scaled as its training data was. ``proprio_readout`` appends a ridge readout of
+    the standardised proprio (fitted on the planner episodes) to the pooled latents; ``readout``
+    applies a trained planner's own instead.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition={condition!r}; use 'plan' or 'patches'")
@@ -123,14 +162,14 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
         idm_eps = np.arange(len(ds)) if idm_all_episodes else plan_eps
         used = np.union1d(plan_eps, idm_eps)
         fs = int(wm.frameskip)
-        lat, flat, acts, start = {}, {}, {}, {}
+        lat, flat, acts, start, prop = {}, {}, {}, {}, {}
         offset = 0
         for i in used:
             ep = ds.episode(int(i), keys=("proprio", "actions"))
             z = encode_patches(wm, ec.tokens(ds.names[int(i)]), ep["proprio"])
             lat[i] = pooled(z, dims)
             flat[i] = z.flatten(1).cpu().numpy().astype(np.float32) if patches else None
-            acts[i], start[i] = ep["actions"].astype(np.float32), offset
+            acts[i], start[i], prop[i] = ep["actions"].astype(np.float32), offset, ep["proprio"]
             offset += len(lat[i])
     finally:
         if owned:
@@ -155,6 +194,9 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
             pair_acts.append(group_actions(acts[i], t, fs, 1)[0])
     if not now:
         raise ValueError(f"no episode of {ds.path} is longer than frameskip={fs} steps; collect longer episodes")
+    if proprio_readout and readout is None:
+        readout = fit_readout(np.concatenate([lat[i] for i in plan_eps]), np.concatenate([prop[i] for i in plan_eps]))
+    lat = {i: with_readout(v, readout) for i, v in lat.items()}
     raw = np.concatenate([lat[i] for i in used])
     norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps])) if norms is None else norms[0]
     cond, cond_norm = None, None
@@ -174,4 +216,4 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
                    lo_idx=np.asarray(lo, np.int64), end_idx=np.asarray(end, np.int64),
                    pair_idx=np.asarray(pairs, np.int64).reshape(-1, 2),
                    actions=np.asarray(pair_acts, np.float32).reshape(len(pairs), -1), summary=summary,
-                   cond=cond, cond_norm=cond_norm)
+                   cond=cond, cond_norm=cond_norm, readout=readout)

@@ -119,7 +119,7 @@ def _demo_targets(wm: Any, agent: Any, demo: TrackingDemo) -> torch.Tensor:
     for start in range(0, len(idx), 64):  # bounded encoder batches
         chunk = idx[start:start + 64]
         feats.append(agent.features(wm.encode(demo.rgb[chunk], demo.proprio[chunk])))
-    return torch.cat(feats) if feats else torch.zeros((0, len(agent.dims)))
+    return torch.cat(feats) if feats else torch.zeros((0, len(agent.latent_norm.mean)))
 
 
 def _actions(controller: str, wm: Any, agent: Any, task: Any, demo: TrackingDemo, targets: torch.Tensor | None,

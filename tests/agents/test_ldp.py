@@ -333,3 +333,41 @@ def test_a_killed_training_resumes_from_its_state_with_the_same_result(setup, tm
     (tmp_path / "killed" / STATE).write_bytes(b"\x80\x02truncated")
     with pytest.raises(ValueError, match="corrupt or truncated.*delete it"):
         train_ldp(wm, path, cache, cfg, tmp_path / "killed", progress=False)
+
+
+def test_the_proprio_readout_recovers_a_linear_proprio_and_drops_constant_dims():
+    from agents.ldp_data import fit_readout, with_readout
+
+    rng = np.random.default_rng(0)
+    lat = rng.normal(0.3, 0.05, (400, 6)).astype(np.float32)  # small raw scale: the ridge must not care
+    mix = rng.normal(size=(6, 2))
+    prop = np.c_[lat @ mix + 1.0, np.full(400, 7.0)]  # one varying-by-the-latent pair, one constant dim
+    w = fit_readout(lat, prop)
+    assert w.shape == (7, 2)  # d + 1 rows; the constant dim dropped
+    out = with_readout(lat, w)
+    target = (prop[:, :2] - prop[:, :2].mean(0)) / prop[:, :2].std(0)
+    assert out.shape == (400, 8) and np.allclose(out[:, :6], lat)
+    r2 = 1 - ((out[:, 6:] - target) ** 2).mean(0) / target.var(0)
+    assert (r2 > 0.99).all()
+    t = with_readout(torch.from_numpy(lat), w)
+    np.testing.assert_allclose(t.numpy(), out, atol=1e-5)
+    assert with_readout(lat, None) is lat
+
+
+def test_a_proprio_readout_planner_plans_the_readout_too_and_round_trips(setup, tmp_path):
+    root, path, cache, wm, _ = setup
+    cfg = dataclasses.replace(TINY, proprio_readout=True, steps=10, goal_conditioned=False)
+    metrics = train_ldp(wm, path, cache, cfg, tmp_path / "pr", progress=False)
+    assert metrics["latent_dim"] == 16 + 4  # the dots' proprio (x, y, vx, vy) read out beside the 16 pooled dims
+    agent = LDPAgent.load(tmp_path / "pr", wm, seed=2)
+    z0 = _z(wm, 0)
+    assert agent.features(z0).shape == (20,) and agent.plan_latents(z0).shape == (TINY.horizon, 20)
+    agent.reset(2)
+    first = agent.act(z0)
+    again = LDPAgent.load(tmp_path / "pr", wm, seed=2)
+    np.testing.assert_array_equal(again.act(z0), first)
+    state = torch.load(tmp_path / "pr" / "ldp.pt", weights_only=True)
+    del state["readout"]
+    torch.save(state, tmp_path / "pr" / "ldp.pt")
+    with pytest.raises(CheckpointError, match="proprio readout"):
+        LDPAgent.load(tmp_path / "pr", wm)

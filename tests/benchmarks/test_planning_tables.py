@@ -249,6 +249,20 @@ def test_model_checked_ldp_rows_choose_by_the_world_model_on_the_same_trained_pl
         planning.ldp_variant("ldp-nogoal-mc")  # a choice among one plan
 
 
+def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs):
+    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
+            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6",
+            "--no-ldp-goal", "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"]
+    plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+    dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    args = planning.parser().parse_args([*base, "--ldp-proprio-readout"])
+    r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
+    assert r["settings_id"] != plain["settings_id"] and "-pr-" in r["budget"] and "-pr-" not in plain["budget"]
+    assert "proprio_readout=True" in r["settings"] and "proprio_readout" not in plain["settings"]
+    new = sorted(set((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) - set(dirs))
+    assert len(new) == 1 and json.loads((new[0] / "ldp.json").read_text())["config"]["proprio_readout"] is True
+
+
 def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
     from tcwm_gym.data.embed import embed_dataset
     from tcwm_gym.encoders import load_encoder
