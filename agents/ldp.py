@@ -40,7 +40,7 @@ from torch import Tensor
 
 from agents.common import as_single, split_frameskip
 from agents.diffusion import DDPMSchedule, InverseDynamics, LatentPlanner
-from agents.ldp_data import CONDITIONS, LDPData, build_ldp_data, with_readout
+from agents.ldp_data import CONDITIONS, READOUTS, LDPData, build_ldp_data, with_metric, with_readout
 from agents.ldp_loss import write_loss_curve
 from agents.train_state import load_train_state, save_train_state
 from tcwm_gym.errors import CheckpointError
@@ -84,9 +84,9 @@ class LDPConfig:
     """Condition the planner on a goal latent (the episode's final frame, or a later frame with goal='future')."""
     goal: Literal["final", "future"] = "final"
     """Training goal of a window: the episode's final latent, or a uniformly drawn latent after the window."""
-    proprio_readout: bool = False
-    """Append a ridge readout of the standardised proprio (fitted on the planner's frames) to the pooled
-    planning latent, so the robot's own state (the gripper) weighs in a plan as much as the scene."""
+    proprio_readout: Literal["none", "append", "metric"] = "none"
+    """Weigh the robot's own state in the plan: append a ridge readout of the standardised proprio (fitted on
+    the planner's frames) to the pooled latent, or map the latent so distances add the readout's (metric)."""
     condition: Literal["plan", "patches"] = "plan"
     """Planner conditioning: the planned latent of the current frame, or all its patches flattened (N * d_z)."""
     planner_hidden: int = 512
@@ -121,6 +121,8 @@ class LDPConfig:
             raise ValueError(f"LDPConfig.latent_clip={self.latent_clip} must be > 0")
         if self.condition not in CONDITIONS:
             raise ValueError(f"LDPConfig.condition={self.condition!r}; use 'plan' or 'patches'")
+        if self.proprio_readout not in READOUTS:
+            raise ValueError(f"LDPConfig.proprio_readout={self.proprio_readout!r}; use one of {', '.join(READOUTS)}")
         if self.plan_select not in SELECTIONS:
             raise ValueError(f"LDPConfig.plan_select={self.plan_select!r}; use one of {', '.join(SELECTIONS)}")
         if self.execute > self.horizon:
@@ -161,7 +163,7 @@ class LDPAgent:
         dims: indices of the pooled latent used for planning.
         seed: seed of the sampling noise.
         cond_norm: standardisation of the flattened patch latents (``condition="patches"``).
-        readout: the proprio readout appended to the pooled latent (``proprio_readout``).
+        readout: the proprio readout appended to the pooled latent, or the latent map (``proprio_readout``).
     """
 
     def __init__(self, wm: Any, planner: LatentPlanner, idm: InverseDynamics, config: LDPConfig,
@@ -169,8 +171,8 @@ class LDPAgent:
                  readout: np.ndarray | None = None) -> None:
         if config.condition == "patches" and cond_norm is None:
             raise ValueError("condition='patches' needs the patch standardisation (cond_norm)")
-        if config.proprio_readout and readout is None:
-            raise ValueError("proprio_readout=True needs the fitted readout")
+        if config.proprio_readout != "none" and readout is None:
+            raise ValueError(f"proprio_readout={config.proprio_readout!r} needs the fitted readout")
         self.readout = None if readout is None else np.asarray(readout, np.float32)
         self.wm, self.config, self.cond_norm = wm, config, cond_norm
         self.device = torch.device(config.device)
@@ -192,7 +194,9 @@ class LDPAgent:
         """Normalised planning latents: per-patch ``(..., N, d)`` -> ``(..., d')``."""
         z = torch.as_tensor(z, dtype=torch.float32, device=self.device)
         f = z.mean(dim=-2)[..., torch.as_tensor(self.dims, device=self.device)]
-        return self.latent_norm(with_readout(f, self.readout))
+        if self.config.proprio_readout == "append":
+            return self.latent_norm(with_readout(f, self.readout))
+        return with_metric(self.latent_norm(f), self.readout if self.config.proprio_readout == "metric" else None)
 
     def condition(self, z: Any) -> Tensor:
         """The planner's conditioning of per-patch latents ``(..., N, d)``: :meth:`features`, or
@@ -335,9 +339,10 @@ class LDPAgent:
                                       "retrain it")
             cond_norm = Normalizer(state["cond_mean"].numpy(), state["cond_std"].numpy())
         readout = None
-        if cfg.proprio_readout:
+        if cfg.proprio_readout != "none":
             if "readout" not in state:
-                raise CheckpointError(f"{path}/{WEIGHTS} lacks the proprio readout its proprio_readout=True needs; "
+                raise CheckpointError(f"{path}/{WEIGHTS} lacks the proprio readout its proprio_readout="
+                                      f"{cfg.proprio_readout!r} needs; "
                                       "retrain it")
             readout = state["readout"].numpy()
         plan_dim = len(state["latent_mean"])  # the pooled dims, plus the readout's

@@ -62,8 +62,9 @@ class LDPData:
     cond_norm: Normalizer | None = None
     """Standardisation of ``cond``, fitted on the planner episodes."""
     readout: np.ndarray | None = None
-    """Ridge readout ``(d + 1, P')`` of the standardised proprio from the pooled latent, appended to it
-    before standardisation (``proprio_readout``); ``None``: the pooled latent alone."""
+    """``proprio_readout="append"``: ridge readout ``(d + 1, P')`` of the standardised proprio, appended to the
+    pooled latent before standardisation; ``"metric"``: the map ``(d, d)`` applied to the standardised latent;
+    ``None``: the pooled latent alone."""
 
 
 def select_episodes(ds: OfflineDataset) -> tuple[np.ndarray, bool]:
@@ -117,6 +118,37 @@ def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     return np.vstack([w_raw, -(mu @ w_raw)[None]]).astype(np.float32)
 
 
+def fit_metric(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """Symmetric map ``T = (I + W W^T)^(1/2)`` ``(d, d)`` of standardised latents ``(F, d)``.
+
+    ``W`` is the ridge readout of the standardised proprio from the standardised latent, so
+    ``|s T|^2 = |s|^2 + |s W|^2``: a squared distance between mapped latents is the latent's plus the
+    predicted proprio's. Unlike appending the readout (a rank-``d`` set in ``d + P`` dims whose extra
+    noise the planner cannot tell from the signal) it keeps ``d`` full-rank dims.
+    """
+    x = np.asarray(latents, np.float64)
+    y = np.asarray(proprio, np.float64)
+    keep = y.std(0) > 1e-4
+    y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)
+    xc = x - x.mean(0)
+    w = np.linalg.solve(xc.T @ xc + READOUT_RIDGE * len(xc) * np.eye(xc.shape[1]), xc.T @ y)
+    vals, vecs = np.linalg.eigh(w @ w.T)
+    return ((vecs * np.sqrt(1.0 + np.clip(vals, 0.0, None))) @ vecs.T).astype(np.float32)
+
+
+def with_metric(f: Any, metric: np.ndarray | None) -> Any:
+    """Standardised latents ``(..., d)`` mapped by :func:`fit_metric`'s ``T`` (unchanged for None)."""
+    if metric is None:
+        return f
+    if isinstance(f, torch.Tensor):
+        return f @ torch.as_tensor(metric, dtype=f.dtype, device=f.device)
+    return (np.asarray(f, np.float32) @ metric).astype(np.float32)
+
+
+READOUTS = ("none", "append", "metric")
+"""How the proprio readout enters the planning latent (:attr:`agents.ldp.LDPConfig.proprio_readout`)."""
+
+
 def with_readout(f: Any, readout: np.ndarray | None) -> Any:
     """Pooled latents ``(..., d)`` with the proprio readout appended: ``(..., d + P')`` (unchanged for None)."""
     if readout is None:
@@ -144,15 +176,18 @@ def _open(dataset: Any, cache: Any, wm: Any) -> tuple[OfflineDataset, EmbeddingC
 def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon: int,
                    idm_all_episodes: bool = False, condition: str = "plan",
                    norms: tuple[Normalizer, Normalizer | None] | None = None,
-                   proprio_readout: bool = False, readout: np.ndarray | None = None) -> LDPData:
+                   proprio_readout: str = "none", readout: np.ndarray | None = None) -> LDPData:
     """Encode the selected episodes and index planner windows and IDM pairs at ``wm.frameskip``.
 
     ``condition="patches"`` also builds the per-patch conditioning rows (``cond``). ``norms``
     (latent, patch standardisation) replaces the ones fitted here: a trained planner's own, so
-    held-out data is scaled as its training data was. ``proprio_readout`` appends a ridge readout of
-    the standardised proprio (fitted on the planner episodes) to the pooled latents; ``readout``
-    applies a trained planner's own instead.
+    held-out data is scaled as its training data was. ``proprio_readout="append"`` appends a ridge
+    readout of the standardised proprio (fitted on the planner episodes) to the pooled latents,
+    ``"metric"`` maps the standardised latents by :func:`fit_metric`; ``readout`` is a trained planner's
+    own (then it is applied, not fitted).
     """
+    if proprio_readout not in READOUTS:
+        raise ValueError(f"proprio_readout={proprio_readout!r}; use one of {', '.join(READOUTS)}")
     if condition not in CONDITIONS:
         raise ValueError(f"condition={condition!r}; use 'plan' or 'patches'")
     patches = condition == "patches"
@@ -194,11 +229,17 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
             pair_acts.append(group_actions(acts[i], t, fs, 1)[0])
     if not now:
         raise ValueError(f"no episode of {ds.path} is longer than frameskip={fs} steps; collect longer episodes")
-    if proprio_readout and readout is None:
-        readout = fit_readout(np.concatenate([lat[i] for i in plan_eps]), np.concatenate([prop[i] for i in plan_eps]))
-    lat = {i: with_readout(v, readout) for i, v in lat.items()}
+    plan_prop = np.concatenate([prop[i] for i in plan_eps])
+    if proprio_readout == "append":
+        if readout is None:
+            readout = fit_readout(np.concatenate([lat[i] for i in plan_eps]), plan_prop)
+        lat = {i: with_readout(v, readout) for i, v in lat.items()}
     raw = np.concatenate([lat[i] for i in used])
     norm = Normalizer.fit(np.concatenate([lat[i] for i in plan_eps])) if norms is None else norms[0]
+    metric = None
+    if proprio_readout == "metric":
+        metric = readout if readout is not None else fit_metric(norm(np.concatenate([lat[i] for i in plan_eps])),
+                                                                plan_prop)
     cond, cond_norm = None, None
     if patches:
         if norms is None:
@@ -211,9 +252,9 @@ def build_ldp_data(wm: Any, dataset: Any, cache: Any, dims: np.ndarray, horizon:
         cond = np.asarray(cond_norm(np.concatenate([flat[i] for i in used])), np.float32)
     summary = {"episodes": int(len(plan_eps)), "episodes_total": int(len(ds)), "idm_episodes": int(len(idm_eps)),
                "success_filter": filtered, "planner_windows": len(now), "idm_pairs": len(pairs)}
-    return LDPData(latents=np.asarray(norm(raw), np.float32), latent_norm=norm,
+    return LDPData(latents=np.asarray(with_metric(norm(raw), metric), np.float32), latent_norm=norm,
                    now_idx=np.asarray(now, np.int64), plan_idx=np.asarray(plan, np.int64).reshape(-1, horizon),
                    lo_idx=np.asarray(lo, np.int64), end_idx=np.asarray(end, np.int64),
                    pair_idx=np.asarray(pairs, np.int64).reshape(-1, 2),
                    actions=np.asarray(pair_acts, np.float32).reshape(len(pairs), -1), summary=summary,
-                   cond=cond, cond_norm=cond_norm, readout=readout)
+                   cond=cond, cond_norm=cond_norm, readout=readout if metric is None else metric)

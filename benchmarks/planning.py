@@ -293,7 +293,7 @@ def budget_label(want: dict[str, Any]) -> str:
     if "ldp" in want:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
-        cond += "-pr" if ldp.get("proprio_readout") else ""
+        cond += {"append": "-pr", "metric": "-pm"}.get(ldp.get("proprio_readout", "none"), "")
         # The dataset's file stem (e.g. lift200, lift_mix200): two datasets of one size are two rows.
         cond += f"-{Path(ldp['data'].rsplit(':', 1)[0]).stem}" if "data" in ldp else ""
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
@@ -371,9 +371,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ldp-diffusion-steps", type=int, default=ldp.diffusion_steps)
     p.add_argument("--ldp-condition", default=ldp.condition, choices=list(CONDITIONS),
                    help="LDP planner conditioning: the planned latent, or every patch of the current frame")
-    p.add_argument("--ldp-proprio-readout", action="store_true",
-                   help="train the LDP planner on the pooled latent plus a ridge readout of the proprio (the "
-                        "gripper's state weighs in a plan as much as the scene); rows of their own (budget `-pr`)")
+    p.add_argument("--ldp-proprio-readout", default="none", choices=["none", "append", "metric"],
+                   help="train the LDP planner on the pooled latent with a ridge readout of the proprio appended "
+                        "(budget `-pr`) or folded into its metric (`-pm`), so the gripper's state weighs in a plan "
+                        "as much as the scene; rows of their own")
     p.add_argument("--ldp-data", nargs="*", default=[], metavar="TASK=PATH",
                    help="train LDP on this dataset of the task (e.g. more demos, `tcwm merge`) instead of the world "
                         "model's own; its token cache must exist (`tcwm embed`)")

@@ -43,8 +43,8 @@ def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) 
            "steps": args.ldp_steps, "goal_conditioned": goal}
     if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
         out["condition"] = args.ldp_condition
-    if getattr(args, "ldp_proprio_readout", False):  # likewise
-        out["proprio_readout"] = True
+    if getattr(args, "ldp_proprio_readout", "none") != "none":  # likewise
+        out["proprio_readout"] = args.ldp_proprio_readout
     if (data := ldp_data(args, task)) is not None:  # name and size: another dataset is another planner and row
         out["data"] = _data_tag(data)
     return out
@@ -92,6 +92,6 @@ def ldp_used(ldp_dir: Path) -> dict[str, Any]:
     return {"horizon": cfg["horizon"], "execute": cfg["execute"], "diffusion_steps": cfg["diffusion_steps"],
             "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
             "demos": metrics.get("episodes", "?"), "condition": cfg.get("condition", "plan"),
-            **({"proprio_readout": True} if cfg.get("proprio_readout") else {}),
+            **({"proprio_readout": cfg["proprio_readout"]} if cfg.get("proprio_readout", "none") != "none" else {}),
             "planner_loss": metrics.get("planner_loss", float("nan")),
             "idm_loss": metrics.get("idm_loss", float("nan"))}

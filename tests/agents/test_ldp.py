@@ -356,7 +356,7 @@ def test_the_proprio_readout_recovers_a_linear_proprio_and_drops_constant_dims()
 
 def test_a_proprio_readout_planner_plans_the_readout_too_and_round_trips(setup, tmp_path):
     root, path, cache, wm, _ = setup
-    cfg = dataclasses.replace(TINY, proprio_readout=True, steps=10, goal_conditioned=False)
+    cfg = dataclasses.replace(TINY, proprio_readout="append", steps=10, goal_conditioned=False)
     metrics = train_ldp(wm, path, cache, cfg, tmp_path / "pr", progress=False)
     assert metrics["latent_dim"] == 16 + 4  # the dots' proprio (x, y, vx, vy) read out beside the 16 pooled dims
     agent = LDPAgent.load(tmp_path / "pr", wm, seed=2)
@@ -371,3 +371,35 @@ def test_a_proprio_readout_planner_plans_the_readout_too_and_round_trips(setup, 
     torch.save(state, tmp_path / "pr" / "ldp.pt")
     with pytest.raises(CheckpointError, match="proprio readout"):
         LDPAgent.load(tmp_path / "pr", wm)
+
+
+def test_the_metric_readout_adds_the_predicted_proprio_to_distances():
+    from agents.ldp_data import fit_metric, with_metric
+
+    rng = np.random.default_rng(1)
+    s = rng.normal(size=(500, 5))
+    prop = np.c_[s[:, :2] @ rng.normal(size=(2, 3)), np.zeros(500)]  # the last dim is constant
+    t = fit_metric(s, prop)
+    assert t.shape == (5, 5) and np.allclose(t, t.T, atol=1e-5)
+    assert (np.linalg.eigvalsh(t) >= 1 - 1e-5).all()  # never shrinks a direction
+    # distances gain only along the two proprio-predictive latent dims
+    e = np.eye(5, dtype=np.float32)
+    stretched = np.linalg.norm(with_metric(e, t), axis=1)
+    assert (stretched[2:] < 1.0 + 1e-3).all() and (stretched[:2] > 1.1).all()
+    np.testing.assert_allclose(with_metric(torch.from_numpy(e), t).numpy(), with_metric(e, t), atol=1e-6)
+    assert with_metric(e, None) is e
+
+
+def test_a_metric_readout_planner_keeps_the_latent_width_and_round_trips(setup, tmp_path):
+    root, path, cache, wm, _ = setup
+    cfg = dataclasses.replace(TINY, proprio_readout="metric", steps=10, goal_conditioned=False)
+    metrics = train_ldp(wm, path, cache, cfg, tmp_path / "pm", progress=False)
+    assert metrics["latent_dim"] == 16
+    agent = LDPAgent.load(tmp_path / "pm", wm, seed=2)
+    z0 = _z(wm, 0)
+    plain = agent.latent_norm(z0.mean(-2))
+    np.testing.assert_allclose(agent.features(z0).numpy(), plain.numpy() @ agent.readout, atol=1e-5)
+    first = agent.act(z0)
+    np.testing.assert_array_equal(LDPAgent.load(tmp_path / "pm", wm, seed=2).act(z0), first)
+    with pytest.raises(ValueError, match="proprio_readout"):
+        LDPConfig(proprio_readout="stretch")

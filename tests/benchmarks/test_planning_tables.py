@@ -255,12 +255,12 @@ def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs)
             "--no-ldp-goal", "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"]
     plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
     dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
-    args = planning.parser().parse_args([*base, "--ldp-proprio-readout"])
+    args = planning.parser().parse_args([*base, "--ldp-proprio-readout", "metric"])
     r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
-    assert r["settings_id"] != plain["settings_id"] and "-pr-" in r["budget"] and "-pr-" not in plain["budget"]
-    assert "proprio_readout=True" in r["settings"] and "proprio_readout" not in plain["settings"]
+    assert r["settings_id"] != plain["settings_id"] and "-pm-" in r["budget"] and "-pm-" not in plain["budget"]
+    assert "proprio_readout=metric" in r["settings"] and "proprio_readout" not in plain["settings"]
     new = sorted(set((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) - set(dirs))
-    assert len(new) == 1 and json.loads((new[0] / "ldp.json").read_text())["config"]["proprio_readout"] is True
+    assert len(new) == 1 and json.loads((new[0] / "ldp.json").read_text())["config"]["proprio_readout"] == "metric"
 
 
 def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
