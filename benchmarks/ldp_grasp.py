@@ -84,7 +84,7 @@ def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = 
 
     from agents.ldp import LDPAgent
     from agents.ldp_data import select_episodes
-    from benchmarks.planning_ldp import ldp_used
+    from benchmarks.planning_ldp import keep_loss_curve, ldp_used
     from tcwm_gym.data.dataset import OfflineDataset
     from tcwm_gym.data.embed import EmbeddingCache, embedding_path
     from tcwm_gym.evaluation.rollout import encode_episode
@@ -119,12 +119,14 @@ def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = 
         mean = {k: float(np.mean([s[k] for s in stats])) if stats else float("nan") for k in
                 ("plans_closing", "medoid_closing", "idm_closing", "demo_closing")}
         row = {"task": wm.task, "planner": planner.name, "condition": used["condition"], "demos_trained": used["demos"],
+               "proprio_readout": used.get("proprio_readout", "none"), "planner_loss": used["planner_loss"],
                "dataset": data.name, "env_steps_before_close": b, "demos": len(stats),
                "samples": samples, "execute": agent.config.execute, **mean,
                **stamp(seed, planner=str(planner), checkpoint=str(checkpoint), dataset=str(data),
                        idm_draws=idm_draws)}
         keep_row(NAME, f"{wm.task}-{planner.name}-{data.stem}-x{agent.config.execute}-k{samples}-b{b}-s{seed}", row)
         rows.append(row)
+    keep_loss_curve(planner, f"{NAME}-{wm.task}-{planner.name}")  # the planner's training curve beside its rows
     return rows
 
 
