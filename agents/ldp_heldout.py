@@ -45,7 +45,8 @@ def denoising_losses(agent: LDPAgent, dataset: Any, cache: Any = None, draws: in
     """
     cfg = agent.config
     data = build_ldp_data(agent.wm, dataset, cache, agent.dims, cfg.horizon, cfg.idm_all_episodes,
-                          condition=cfg.condition, norms=(agent.latent_norm, agent.cond_norm), readout=agent.readout)
+                          condition=cfg.condition, norms=(agent.latent_norm, agent.cond_norm),
+                          proprio_readout=agent.config.proprio_readout, readout=agent.readout)
     dev = agent.device
     z = torch.from_numpy(data.latents).to(dev)
     c = z if data.cond is None else torch.from_numpy(data.cond).to(dev)

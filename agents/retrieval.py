@@ -68,7 +68,8 @@ def retrieval_index(wm: Any, agent: Any, dataset: str | Path, cache: Any = None)
     from agents.ldp_data import build_ldp_data
 
     return build_ldp_data(wm, dataset, cache, agent.dims, agent.config.horizon, condition=agent.config.condition,
-                          norms=(agent.latent_norm, agent.cond_norm), readout=agent.readout)
+                          norms=(agent.latent_norm, agent.cond_norm),
+                          proprio_readout=agent.config.proprio_readout, readout=agent.readout)
 
 
 def first_object_positions(task: Any, dataset: str | Path, label: str = "object") -> np.ndarray:

@@ -401,5 +401,12 @@ def test_a_metric_readout_planner_keeps_the_latent_width_and_round_trips(setup, 
     np.testing.assert_allclose(agent.features(z0).numpy(), plain.numpy() @ agent.readout, atol=1e-5)
     first = agent.act(z0)
     np.testing.assert_array_equal(LDPAgent.load(tmp_path / "pm", wm, seed=2).act(z0), first)
+    # Data rebuilt with the planner's own scaling and map (retrieval, held-out losses) is its features.
+    again = build_ldp_data(wm, path, cache, agent.dims, TINY.horizon, norms=(agent.latent_norm, None),
+                           proprio_readout="metric", readout=agent.readout)
+    with OfflineDataset(path) as ds, EmbeddingCache(cache) as ec:
+        ep = ds.episode(0, keys=("proprio",))
+        z = wm.encode_tokens(torch.from_numpy(ec.tokens(ds.names[0])), ep["proprio"])
+    np.testing.assert_allclose(again.latents[:len(z)], agent.features(z).numpy(), atol=1e-4)
     with pytest.raises(ValueError, match="proprio_readout"):
         LDPConfig(proprio_readout="stretch")
