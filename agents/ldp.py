@@ -53,9 +53,9 @@ log = logging.getLogger(__name__)
 
 WEIGHTS, CONFIG = "ldp.pt", "ldp.json"
 STATE = "train_state.pt"
+"""The resumable training state, next to the outputs while training runs (removed when it completes)."""
 SELECTIONS = ("medoid", "model")
 """How one of several sampled plans is chosen (:attr:`LDPConfig.plan_select`)."""
-"""The resumable training state, next to the outputs while training runs (removed when it completes)."""
 
 
 @dataclass(frozen=True)
@@ -342,8 +342,7 @@ class LDPAgent:
         if cfg.proprio_readout != "none":
             if "readout" not in state:
                 raise CheckpointError(f"{path}/{WEIGHTS} lacks the proprio readout its proprio_readout="
-                                      f"{cfg.proprio_readout!r} needs; "
-                                      "retrain it")
+                                      f"{cfg.proprio_readout!r} needs; retrain it")
             readout = state["readout"].numpy()
         plan_dim = len(state["latent_mean"])  # the pooled dims, plus the readout's
         planner = LatentPlanner(plan_dim, cfg.horizon, cfg.goal_conditioned, cfg.planner_hidden, cfg.planner_depth,

@@ -100,6 +100,14 @@ READOUT_RIDGE = 1e-3
 """Ridge strength of the proprio readout, per fitted frame (the latent is well conditioned: R^2 ~ 0.9-1)."""
 
 
+def _proprio_ridge(x: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """Ridge weights ``(d, P')`` from centred latents ``x (F, d)`` to the standardised non-constant proprio dims."""
+    y = np.asarray(proprio, np.float64)
+    keep = y.std(0) > 1e-4
+    y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)  # centred: the map of centred latents needs no bias
+    return np.linalg.solve(x.T @ x + READOUT_RIDGE * len(x) * np.eye(x.shape[1]), x.T @ y)
+
+
 def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     """Ridge map ``(d + 1, P')`` from pooled latents ``(F, d)`` to standardised proprio ``(F, P)``.
 
@@ -109,12 +117,7 @@ def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     """
     x = np.asarray(latents, np.float64)
     mu, sd = x.mean(0), np.maximum(x.std(0), 1e-6)
-    xs = (x - mu) / sd
-    y = np.asarray(proprio, np.float64)
-    keep = y.std(0) > 1e-4
-    y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)  # centred: the standardised map needs no bias
-    w = np.linalg.solve(xs.T @ xs + READOUT_RIDGE * len(xs) * np.eye(xs.shape[1]), xs.T @ y)
-    w_raw = w / sd[:, None]
+    w_raw = _proprio_ridge((x - mu) / sd, proprio) / sd[:, None]
     return np.vstack([w_raw, -(mu @ w_raw)[None]]).astype(np.float32)
 
 
@@ -127,11 +130,7 @@ def fit_metric(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     noise the planner cannot tell from the signal) it keeps ``d`` full-rank dims.
     """
     x = np.asarray(latents, np.float64)
-    y = np.asarray(proprio, np.float64)
-    keep = y.std(0) > 1e-4
-    y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)
-    xc = x - x.mean(0)
-    w = np.linalg.solve(xc.T @ xc + READOUT_RIDGE * len(xc) * np.eye(xc.shape[1]), xc.T @ y)
+    w = _proprio_ridge(x - x.mean(0), proprio)
     vals, vecs = np.linalg.eigh(w @ w.T)
     return ((vecs * np.sqrt(1.0 + np.clip(vals, 0.0, None))) @ vecs.T).astype(np.float32)
 
