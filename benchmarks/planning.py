@@ -294,6 +294,8 @@ def budget_label(want: dict[str, Any]) -> str:
         ldp = want["ldp"]
         cond = f"-c{ldp['condition']}" if "condition" in ldp else ""
         cond += {"append": "-pr", "metric": "-pm"}.get(ldp.get("proprio_readout", "none"), "")
+        if "planner_hidden" in ldp:  # a resized planner: its own rows
+            cond += f"-w{ldp['planner_hidden']}x{ldp['planner_depth']}"
         # The dataset's file stem (e.g. lift200, lift_mix200): two datasets of one size are two rows.
         cond += f"-{Path(ldp['data'].rsplit(':', 1)[0]).stem}" if "data" in ldp else ""
         return f"ldp-h{ldp['horizon']}-x{ldp['execute']}-d{ldp['diffusion_steps']}-n{ldp['steps']}{cond}-{tail}"
@@ -375,6 +377,10 @@ def parser() -> argparse.ArgumentParser:
                    help="train the LDP planner on the pooled latent with a ridge readout of the proprio appended "
                         "(budget `-pr`) or folded into its metric (`-pm`), so the gripper's state weighs in a plan "
                         "as much as the scene; rows of their own")
+    p.add_argument("--ldp-planner-hidden", type=int, default=ldp.planner_hidden,
+                   help="width of the LDP planner's residual MLP (another value: rows of their own, budget `-w<W>x<D>`)")
+    p.add_argument("--ldp-planner-depth", type=int, default=ldp.planner_depth,
+                   help="residual FiLM blocks of the LDP planner (another value: rows of their own)")
     p.add_argument("--ldp-data", nargs="*", default=[], metavar="TASK=PATH",
                    help="train LDP on this dataset of the task (e.g. more demos, `tcwm merge`) instead of the world "
                         "model's own; its token cache must exist (`tcwm embed`)")

@@ -45,6 +45,11 @@ def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) 
         out["condition"] = args.ldp_condition
     if getattr(args, "ldp_proprio_readout", "none") != "none":  # likewise
         out["proprio_readout"] = args.ldp_proprio_readout
+    from agents.ldp import LDPConfig
+
+    size = {name: getattr(args, f"ldp_{name}", getattr(LDPConfig, name)) for name in ("planner_hidden", "planner_depth")}
+    if any(v != getattr(LDPConfig, k) for k, v in size.items()):  # likewise: only a resized planner names its size
+        out.update(size)
     if (data := ldp_data(args, task)) is not None:  # name and size: another dataset is another planner and row
         out["data"] = _data_tag(data)
     return out
@@ -93,5 +98,7 @@ def ldp_used(ldp_dir: Path) -> dict[str, Any]:
             "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
             "demos": metrics.get("episodes", "?"), "condition": cfg.get("condition", "plan"),
             **({"proprio_readout": cfg["proprio_readout"]} if cfg.get("proprio_readout", "none") != "none" else {}),
+            **({"planner_size": f"{cfg['planner_hidden']}x{cfg['planner_depth']}"}
+               if (cfg.get("planner_hidden", 512), cfg.get("planner_depth", 3)) != (512, 3) else {}),
             "planner_loss": metrics.get("planner_loss", float("nan")),
             "idm_loss": metrics.get("idm_loss", float("nan"))}

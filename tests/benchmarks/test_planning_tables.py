@@ -263,6 +263,21 @@ def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs)
     assert len(new) == 1 and json.loads((new[0] / "ldp.json").read_text())["config"]["proprio_readout"] == "metric"
 
 
+def test_a_resized_ldp_planner_is_its_own_planner_and_rows(results, wm_runs):
+    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
+            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6",
+            "--no-ldp-goal", "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"]
+    plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+    dirs = set((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
+    args = planning.parser().parse_args([*base, "--ldp-planner-hidden", "64", "--ldp-planner-depth", "2"])
+    r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
+    assert r["settings_id"] != plain["settings_id"] and "-w64x2-" in r["budget"] and "-w" not in plain["budget"]
+    assert "planner_size=64x2" in r["settings"] and "planner_size" not in plain["settings"]
+    new = sorted(set((wm_runs / "wall" / "tcwm-s0").glob("ldp-*")) - dirs)
+    cfg = json.loads((new[0] / "ldp.json").read_text())["config"]
+    assert len(new) == 1 and (cfg["planner_hidden"], cfg["planner_depth"]) == (64, 2)
+
+
 def test_ldp_data_trains_the_planner_on_the_named_dataset(results, wm_runs, tmp_path):
     from tcwm_gym.data.embed import embed_dataset
     from tcwm_gym.encoders import load_encoder
