@@ -15,7 +15,16 @@ demo's first closing command and at ``--offsets`` env steps before it, the frame
 * ``idm_closing``: the IDM decoding the demo's *own* next ``H_a`` latents (the plan the demo took),
   ``--idm-draws`` times, the share of draws that close: what the IDM does given the right plan;
 * ``demo_closing``: whether the demo's own actions close within those env steps (1 at the grasp, 0 well
-  before it).
+  before it);
+* ``latent_closing``: the share of plans whose executed latents themselves show the fingers closing, read
+  by a ridge map from the planner's features to the finger opening (the two finger joints of the proprio),
+  fitted on the *other* held-out demos (leave one demo out); a plan "closes" when the opening it implies
+  drops by more than half the median drop of those demos over the H_a steps after their grasp;
+  ``own_latent_closing``: the demo's own next latents under the same test (its calibration);
+  ``idm_agrees``: the share of plans where the IDM's decoded command and the latent test agree.
+
+A low ``latent_closing`` says the plans do not hold a grasp; a high one with low ``plans_closing`` says the
+IDM misreads plans that do.
 
 So a planner whose ``plans_closing`` stays low where ``idm_closing`` and ``demo_closing`` are 1 fails to
 plan the grasp, not to execute it. Model and data only: no simulator is run. One row per
@@ -35,7 +44,7 @@ import torch
 
 from benchmarks.common import keep_row, kept_rows, stamp, write_results
 
-__all__ = ["GRASP_TASKS", "first_close", "grasp_stats", "run", "main"]
+__all__ = ["GRASP_TASKS", "first_close", "opening", "fit_opening", "grasp_stats", "run", "main"]
 
 log = logging.getLogger(__name__)
 NAME = "ldp_grasp"
@@ -55,8 +64,41 @@ def _closes(actions: torch.Tensor, frameskip: int, action_dim: int) -> torch.Ten
     return (grip > 0).any(dim=-1)
 
 
-def grasp_stats(agent: Any, z: torch.Tensor, actions: np.ndarray, t: int, idm_draws: int = 16) -> dict[str, float]:
-    """The four measures at frame ``t`` of one demo (per-patch latents ``z (T, N, d)``, env ``actions (T, A)``)."""
+def opening(proprio: np.ndarray) -> np.ndarray:
+    """The gripper's finger opening ``(T,)`` from robosuite proprio ``(T, 43)``: the two finger joints' difference."""
+    from tcwm_gym.tasks.robosuite_base import PROPRIO_KEYS
+
+    start = 0
+    for key, n in PROPRIO_KEYS:
+        if key == "robot0_gripper_qpos":
+            q = np.asarray(proprio, np.float64)[:, start:start + n]
+            return q[:, 0] - q[:, 1]
+        start += n
+    raise KeyError("robot0_gripper_qpos")  # pragma: no cover - PROPRIO_KEYS names it
+
+
+def fit_opening(features: list[np.ndarray], openings: list[np.ndarray], drop_steps: int,
+                closes: list[int], ridge: float = 1e-3) -> tuple[np.ndarray, float, float]:
+    """Ridge map from features to the finger opening over several demos, and the demos' median grasp drop.
+
+    Returns ``(w (d,), b, drop)``: ``f @ w + b`` predicts the opening; ``drop`` is the median over the demos
+    of the opening at their first closing command minus the opening ``drop_steps`` env steps later.
+    """
+    x = np.concatenate(features).astype(np.float64)
+    y = np.concatenate(openings)
+    mu, sd, ym = x.mean(0), np.maximum(x.std(0), 1e-6), y.mean()
+    xs = (x - mu) / sd
+    w = np.linalg.solve(xs.T @ xs + ridge * len(xs) * np.eye(xs.shape[1]), xs.T @ (y - ym)) / sd
+    drops = [o[c] - o[min(c + drop_steps, len(o) - 1)] for o, c in zip(openings, closes)]
+    return w, float(ym - mu @ w), float(np.median(drops))
+
+
+def grasp_stats(agent: Any, z: torch.Tensor, actions: np.ndarray, t: int, idm_draws: int = 16,
+                opening_map: tuple[np.ndarray, float, float] | None = None) -> dict[str, float]:
+    """The measures at frame ``t`` of one demo (per-patch latents ``z (T, N, d)``, env ``actions (T, A)``).
+
+    ``opening_map`` (:func:`fit_opening`, fitted without this demo) adds the latent test of a grasp.
+    """
     from agents.ldp import medoid_index
 
     wm, h_a = agent.wm, agent.config.execute
@@ -70,10 +112,21 @@ def grasp_stats(agent: Any, z: torch.Tensor, actions: np.ndarray, t: int, idm_dr
     f = agent.features(z)
     nxt = [min(t + fs * (k + 1), len(f) - 1) for k in range(h_a)]  # the demo's own grid, padded at its end
     own = agent.decode_actions(c_now, f[nxt][None].expand(idm_draws, -1, -1))
-    return {"plans_closing": float(_closes(decoded, fs, adim).float().mean()),
-            "medoid_closing": float(_closes(medoid[None], fs, adim)[0]),
-            "idm_closing": float(_closes(own, fs, adim).float().mean()),
-            "demo_closing": float(np.any(actions[t:t + h_a * fs, -1] > 0))}
+    idm_closes = _closes(decoded, fs, adim)
+    out = {"plans_closing": float(idm_closes.float().mean()),
+           "medoid_closing": float(_closes(medoid[None], fs, adim)[0]),
+           "idm_closing": float(_closes(own, fs, adim).float().mean()),
+           "demo_closing": float(np.any(actions[t:t + h_a * fs, -1] > 0))}
+    if opening_map is not None:
+        w, b, drop = opening_map
+        w_t = torch.as_tensor(w, dtype=prefix.dtype)
+        now = float(f[t] @ w_t + b)
+        planned = (prefix @ w_t + b).amin(dim=-1)  # the smallest opening a plan reaches in its executed steps
+        latent = now - planned > 0.5 * drop
+        out.update(latent_closing=float(latent.float().mean()),
+                   own_latent_closing=float(now - float((f[nxt] @ w_t + b).min()) > 0.5 * drop),
+                   idm_agrees=float((latent == idm_closes).float().mean()))
+    return out
 
 
 def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = (0, 2, 4, 8, 16),
@@ -95,29 +148,41 @@ def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = 
         raise ValueError(f"task {wm.task!r} has no gripper command; use a checkpoint of {', '.join(GRASP_TASKS)}")
     agent = LDPAgent.load(planner, wm, seed=seed, execute=execute, plan_samples=samples)
     ds = OfflineDataset(data)
+    openings: list[np.ndarray] = []
     ec = EmbeddingCache(embedding_path(ds.path, wm.header["encoder"]["name"]), ds)
     per: dict[int, list[dict[str, float]]] = {b: [] for b in offsets}
+    demos_seen: list[tuple[int, Any, np.ndarray, int]] = []
     try:
         eps, _ = select_episodes(ds)
-        for i in tqdm(eps[:demos], desc=f"grasp {planner.name}", unit="demo"):
+        for i in eps[:demos]:
             ep = ds.episode(int(i), keys=("proprio", "actions"))
             t_close = first_close(ep["actions"])
             if t_close is None:  # a demo that never closes has no grasp to plan
                 continue
             z = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"])
-            for b in offsets:
-                if t_close - b < 0:
-                    continue
-                agent.reset(seed * 100_003 + int(i) * 101 + b)  # deterministic, per demo and offset
-                per[b].append(grasp_stats(agent, z, ep["actions"], t_close - b, idm_draws))
+            demos_seen.append((int(i), z, ep["actions"], t_close))
+            openings.append(opening(ep["proprio"]))
     finally:
         ec.close()
         ds.close()
+    feats = [agent.features(z).numpy() for _, z, _, _ in demos_seen]
+    drop_steps = agent.config.execute * int(wm.frameskip)
+    closes = [c for *_, c in demos_seen]
+    for j, (i, z, actions, t_close) in enumerate(tqdm(demos_seen, desc=f"grasp {planner.name}", unit="demo")):
+        others = [k for k in range(len(demos_seen)) if k != j]
+        omap = fit_opening([feats[k] for k in others], [openings[k] for k in others], drop_steps,
+                           [closes[k] for k in others]) if others else None
+        for b in offsets:
+            if t_close - b < 0:
+                continue
+            agent.reset(seed * 100_003 + i * 101 + b)  # deterministic, per demo and offset
+            per[b].append(grasp_stats(agent, z, actions, t_close - b, idm_draws, omap))
     used = ldp_used(planner)
     rows = []
     for b, stats in per.items():
-        mean = {k: float(np.mean([s[k] for s in stats])) if stats else float("nan") for k in
-                ("plans_closing", "medoid_closing", "idm_closing", "demo_closing")}
+        mean = {k: float(np.mean([s[k] for s in stats])) if stats and k in stats[0] else float("nan") for k in
+                ("plans_closing", "medoid_closing", "idm_closing", "demo_closing", "latent_closing",
+                 "own_latent_closing", "idm_agrees")}
         row = {"task": wm.task, "planner": planner.name, "condition": used["condition"], "demos_trained": used["demos"],
                "proprio_readout": used.get("proprio_readout", "none"), "planner_loss": used["planner_loss"],
                "dataset": data.name, "env_steps_before_close": b, "demos": len(stats),
@@ -137,7 +202,10 @@ def write_table() -> None:
     write_results(NAME, rows, "LDP: plans that close the gripper at held-out demos' grasps",
                   "plans_closing: share of the sampled plans whose IDM-decoded executed steps close the gripper; "
                   "medoid_closing: share of demos where the medoid plan's do; idm_closing: the IDM on the demo's own "
-                  "next latents; demo_closing: the demo's own actions. Means over the held-out demos.")
+                  "next latents; demo_closing: the demo's own actions; latent_closing: share of plans whose executed latents "
+                  "show the fingers closing (a ridge readout of the finger opening fitted on the other held-out demos), "
+                  "own_latent_closing: the demo's own latents under that test, idm_agrees: share of plans where the IDM's "
+                  "command and that test agree. Means over the held-out demos.")
 
 
 def main(argv: list[str] | None = None) -> None:

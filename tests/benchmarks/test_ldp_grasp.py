@@ -72,3 +72,43 @@ def test_a_task_without_a_gripper_is_refused(tiny):
     root, path, wm = tiny
     with pytest.raises(ValueError, match="no gripper command"):
         ldp_grasp.run(root / "ldp", root / "run" / "best.safetensors", path, demos=1)
+
+
+def test_the_opening_is_the_two_finger_joints_difference():
+    from tcwm_gym.tasks.robosuite_base import PROPRIO_DIM, PROPRIO_KEYS
+
+    prop = np.zeros((2, PROPRIO_DIM), np.float32)
+    start = sum(n for k, n in PROPRIO_KEYS[:[k for k, _ in PROPRIO_KEYS].index("robot0_gripper_qpos")])
+    prop[:, start:start + 2] = [[0.04, -0.04], [0.01, -0.02]]
+    np.testing.assert_allclose(ldp_grasp.opening(prop), [0.08, 0.03], atol=1e-6)
+
+
+def test_fit_opening_recovers_a_linear_opening_and_the_median_grasp_drop():
+    rng = np.random.default_rng(0)
+    w_true = rng.normal(size=5)
+    feats = [rng.normal(size=(30, 5)) for _ in range(3)]
+    opens = [f @ w_true + 0.3 for f in feats]
+    w, b, drop = ldp_grasp.fit_opening(feats, opens, drop_steps=4, closes=[3, 10, 20], ridge=1e-8)
+    np.testing.assert_allclose(w, w_true, atol=1e-4)
+    assert b == pytest.approx(0.3, abs=1e-4)
+    drops = [o[c] - o[c + 4] for o, c in zip(opens, [3, 10, 20])]
+    assert drop == pytest.approx(float(np.median(drops)))
+
+
+def test_the_latent_test_and_the_idm_agreement_follow_the_threshold(tiny):
+    root, _, wm = tiny
+    agent = LDPAgent.load(root / "ldp", wm, seed=0, plan_samples=8)
+    frames = np.random.default_rng(1).integers(0, 255, (20, 16, 16, 3), dtype=np.uint8)
+    z = wm.encode(frames, np.zeros((20, 4), np.float32))
+    acts = -np.ones((20, 2), np.float32)
+    acts[10:, -1] = 1.0
+    d = len(agent.latent_norm.mean)
+    agent.reset(0)
+    never = ldp_grasp.grasp_stats(agent, z, acts, 10, idm_draws=4, opening_map=(np.zeros(d), 0.0, 1.0))
+    agent.reset(0)
+    always = ldp_grasp.grasp_stats(agent, z, acts, 10, idm_draws=4, opening_map=(np.zeros(d), 0.0, -1.0))
+    assert never["plans_closing"] == always["plans_closing"]  # the same draws under the same seed
+    assert (never["latent_closing"], never["own_latent_closing"]) == (0.0, 0.0)
+    assert (always["latent_closing"], always["own_latent_closing"]) == (1.0, 1.0)
+    assert never["idm_agrees"] == pytest.approx(1 - never["plans_closing"])
+    assert always["idm_agrees"] == pytest.approx(always["plans_closing"])
