@@ -48,13 +48,19 @@ def test_a_chunk_closes_when_any_of_its_env_steps_commands_a_close():
     np.testing.assert_array_equal(ldp_grasp._closes(chunk, 2, 2).numpy(), [False, True, False])
 
 
-def test_grasp_stats_measure_the_demo_and_are_shares(tiny):
+def _demo(tiny, seed: int):
+    """The tiny planner (8 plans) and a 20-frame demo of random frames that closes at env step 10."""
     root, _, wm = tiny
     agent = LDPAgent.load(root / "ldp", wm, seed=0, plan_samples=8)
-    frames = np.random.default_rng(0).integers(0, 255, (20, 16, 16, 3), dtype=np.uint8)
+    frames = np.random.default_rng(seed).integers(0, 255, (20, 16, 16, 3), dtype=np.uint8)
     z = wm.encode(frames, np.zeros((20, 4), np.float32))
     acts = -np.ones((20, 2), np.float32)
-    acts[10:, -1] = 1.0  # the demo closes at env step 10; H_a = 2 model steps = 4 env steps
+    acts[10:, -1] = 1.0  # H_a = 2 model steps = 4 env steps
+    return agent, z, acts
+
+
+def test_grasp_stats_measure_the_demo_and_are_shares(tiny):
+    agent, z, acts = _demo(tiny, 0)
     at = ldp_grasp.grasp_stats(agent, z, acts, 10, idm_draws=4)
     before = ldp_grasp.grasp_stats(agent, z, acts, 5, idm_draws=4)
     assert at["demo_closing"] == 1.0 and before["demo_closing"] == 0.0  # steps 5..8 hold no close
@@ -96,12 +102,7 @@ def test_fit_opening_recovers_a_linear_opening_and_the_median_grasp_drop():
 
 
 def test_the_latent_test_and_the_idm_agreement_follow_the_threshold(tiny):
-    root, _, wm = tiny
-    agent = LDPAgent.load(root / "ldp", wm, seed=0, plan_samples=8)
-    frames = np.random.default_rng(1).integers(0, 255, (20, 16, 16, 3), dtype=np.uint8)
-    z = wm.encode(frames, np.zeros((20, 4), np.float32))
-    acts = -np.ones((20, 2), np.float32)
-    acts[10:, -1] = 1.0
+    agent, z, acts = _demo(tiny, 1)
     d = len(agent.latent_norm.mean)
     agent.reset(0)
     never = ldp_grasp.grasp_stats(agent, z, acts, 10, idm_draws=4, opening_map=(np.zeros(d), 0.0, 1.0))
