@@ -27,7 +27,7 @@ from tcwm_gym.data.embed import EmbeddingCache, embedding_path
 from tcwm_gym.evaluation.rollout import encode_episode as encode_patches
 from tcwm_gym.world_model.windows import Normalizer, group_actions
 
-__all__ = ["LDPData", "build_ldp_data", "select_episodes", "encode_episode", "pooled", "CONDITIONS"]
+__all__ = ["LDPData", "build_ldp_data", "select_episodes", "encode_episode", "pooled", "proprio_ridge", "CONDITIONS"]
 
 CONDITIONS = ("plan", "patches")
 """Planner conditionings: the planned (pooled) latent, or every patch of the frame flattened."""
@@ -100,12 +100,12 @@ READOUT_RIDGE = 1e-3
 """Ridge strength of the proprio readout, per fitted frame (the latent is well conditioned: R^2 ~ 0.9-1)."""
 
 
-def _proprio_ridge(x: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+def proprio_ridge(x: np.ndarray, proprio: np.ndarray, ridge: float = READOUT_RIDGE) -> np.ndarray:
     """Ridge weights ``(d, P')`` from centred latents ``x (F, d)`` to the standardised non-constant proprio dims."""
     y = np.asarray(proprio, np.float64)
     keep = y.std(0) > 1e-4
     y = (y[:, keep] - y[:, keep].mean(0)) / y[:, keep].std(0)  # centred: the map of centred latents needs no bias
-    return np.linalg.solve(x.T @ x + READOUT_RIDGE * len(x) * np.eye(x.shape[1]), x.T @ y)
+    return np.linalg.solve(x.T @ x + ridge * len(x) * np.eye(x.shape[1]), x.T @ y)
 
 
 def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
@@ -117,7 +117,7 @@ def fit_readout(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     """
     x = np.asarray(latents, np.float64)
     mu, sd = x.mean(0), np.maximum(x.std(0), 1e-6)
-    w_raw = _proprio_ridge((x - mu) / sd, proprio) / sd[:, None]
+    w_raw = proprio_ridge((x - mu) / sd, proprio) / sd[:, None]
     return np.vstack([w_raw, -(mu @ w_raw)[None]]).astype(np.float32)
 
 
@@ -130,7 +130,7 @@ def fit_metric(latents: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     noise the planner cannot tell from the signal) it keeps ``d`` full-rank dims.
     """
     x = np.asarray(latents, np.float64)
-    w = _proprio_ridge(x - x.mean(0), proprio)
+    w = proprio_ridge(x - x.mean(0), proprio)
     vals, vecs = np.linalg.eigh(w @ w.T)
     return ((vecs * np.sqrt(1.0 + np.clip(vals, 0.0, None))) @ vecs.T).astype(np.float32)
 

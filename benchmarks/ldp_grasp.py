@@ -84,13 +84,15 @@ def fit_opening(features: list[np.ndarray], openings: list[np.ndarray], drop_ste
     Returns ``(w (d,), b, drop)``: ``f @ w + b`` predicts the opening; ``drop`` is the median over the demos
     of the opening at their first closing command minus the opening ``drop_steps`` env steps later.
     """
+    from agents.ldp_data import proprio_ridge
+
     x = np.concatenate(features).astype(np.float64)
     y = np.concatenate(openings)
-    mu, sd, ym = x.mean(0), np.maximum(x.std(0), 1e-6), y.mean()
-    xs = (x - mu) / sd
-    w = np.linalg.solve(xs.T @ xs + ridge * len(xs) * np.eye(xs.shape[1]), xs.T @ (y - ym)) / sd
+    mu, sd = x.mean(0), np.maximum(x.std(0), 1e-6)
+    # The shared ridge maps to the standardised opening; scaled back to the opening's own units.
+    w = proprio_ridge((x - mu) / sd, y[:, None], ridge)[:, 0] * y.std() / sd
     drops = [o[c] - o[min(c + drop_steps, len(o) - 1)] for o, c in zip(openings, closes)]
-    return w, float(ym - mu @ w), float(np.median(drops))
+    return w, float(y.mean() - mu @ w), float(np.median(drops))
 
 
 def grasp_stats(agent: Any, z: torch.Tensor, actions: np.ndarray, t: int, idm_draws: int = 16,
@@ -148,10 +150,9 @@ def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = 
         raise ValueError(f"task {wm.task!r} has no gripper command; use a checkpoint of {', '.join(GRASP_TASKS)}")
     agent = LDPAgent.load(planner, wm, seed=seed, execute=execute, plan_samples=samples)
     ds = OfflineDataset(data)
-    openings: list[np.ndarray] = []
     ec = EmbeddingCache(embedding_path(ds.path, wm.header["encoder"]["name"]), ds)
     per: dict[int, list[dict[str, float]]] = {b: [] for b in offsets}
-    demos_seen: list[tuple[int, Any, np.ndarray, int]] = []
+    demos_seen: list[tuple[int, Any, np.ndarray, int, np.ndarray]] = []  # index, latents, actions, close, opening
     try:
         eps, _ = select_episodes(ds)
         for i in eps[:demos]:
@@ -160,18 +161,16 @@ def run(planner: Path, checkpoint: Path, data: Path, offsets: tuple[int, ...] = 
             if t_close is None:  # a demo that never closes has no grasp to plan
                 continue
             z = encode_episode(wm, ec.tokens(ds.names[int(i)]), ep["proprio"])
-            demos_seen.append((int(i), z, ep["actions"], t_close))
-            openings.append(opening(ep["proprio"]))
+            demos_seen.append((int(i), z, ep["actions"], t_close, opening(ep["proprio"])))
     finally:
         ec.close()
         ds.close()
-    feats = [agent.features(z).numpy() for _, z, _, _ in demos_seen]
+    feats = [agent.features(d[1]).numpy() for d in demos_seen]
     drop_steps = agent.config.execute * int(wm.frameskip)
-    closes = [c for *_, c in demos_seen]
-    for j, (i, z, actions, t_close) in enumerate(tqdm(demos_seen, desc=f"grasp {planner.name}", unit="demo")):
+    for j, (i, z, actions, t_close, _) in enumerate(tqdm(demos_seen, desc=f"grasp {planner.name}", unit="demo")):
         others = [k for k in range(len(demos_seen)) if k != j]
-        omap = fit_opening([feats[k] for k in others], [openings[k] for k in others], drop_steps,
-                           [closes[k] for k in others]) if others else None
+        omap = fit_opening([feats[k] for k in others], [demos_seen[k][4] for k in others], drop_steps,
+                           [demos_seen[k][3] for k in others]) if others else None
         for b in offsets:
             if t_close - b < 0:
                 continue

@@ -39,14 +39,14 @@ def _data_tag(path: Path) -> str:
 
 def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) -> dict[str, Any]:
     """The LDP options of this run (``LDPConfig`` field names, plus ``data`` with ``--ldp-data``)."""
+    from agents.ldp import LDPConfig
+
     out = {"horizon": args.ldp_horizon, "execute": args.ldp_execute, "diffusion_steps": args.ldp_diffusion_steps,
            "steps": args.ldp_steps, "goal_conditioned": goal}
     if args.ldp_condition != "plan":  # absent by default, so earlier rows and planners keep their ids
         out["condition"] = args.ldp_condition
     if getattr(args, "ldp_proprio_readout", "none") != "none":  # likewise
         out["proprio_readout"] = args.ldp_proprio_readout
-    from agents.ldp import LDPConfig
-
     size = {name: getattr(args, f"ldp_{name}", getattr(LDPConfig, name)) for name in ("planner_hidden", "planner_depth")}
     if any(v != getattr(LDPConfig, k) for k, v in size.items()):  # likewise: only a resized planner names its size
         out.update(size)
@@ -91,14 +91,17 @@ def keep_loss_curve(ldp_dir: Path, key: str) -> None:
 
 def ldp_used(ldp_dir: Path) -> dict[str, Any]:
     """The LDP settings and training steps actually used, from the planner's own files."""
+    from agents.ldp import LDPConfig
+
     cfg = json.loads((ldp_dir / "ldp.json").read_text())["config"]
+    default = (LDPConfig.planner_hidden, LDPConfig.planner_depth)
+    size = (cfg.get("planner_hidden", default[0]), cfg.get("planner_depth", default[1]))  # older planners: default
     metrics_path = ldp_dir / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     return {"horizon": cfg["horizon"], "execute": cfg["execute"], "diffusion_steps": cfg["diffusion_steps"],
             "train_steps": metrics.get("steps", cfg["steps"]), "goal_image": cfg["goal_conditioned"],
             "demos": metrics.get("episodes", "?"), "condition": cfg.get("condition", "plan"),
             **({"proprio_readout": cfg["proprio_readout"]} if cfg.get("proprio_readout", "none") != "none" else {}),
-            **({"planner_size": f"{cfg['planner_hidden']}x{cfg['planner_depth']}"}
-               if (cfg.get("planner_hidden", 512), cfg.get("planner_depth", 3)) != (512, 3) else {}),
+            **({"planner_size": f"{size[0]}x{size[1]}"} if size != default else {}),
             "planner_loss": metrics.get("planner_loss", float("nan")),
             "idm_loss": metrics.get("idm_loss", float("nan"))}

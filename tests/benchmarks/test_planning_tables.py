@@ -249,11 +249,16 @@ def test_model_checked_ldp_rows_choose_by_the_world_model_on_the_same_trained_pl
         planning.ldp_variant("ldp-nogoal-mc")  # a choice among one plan
 
 
-def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs):
+def _plain_ldp_row(wm_runs):
+    """The tiny no-goal Wall LDP row's arguments and the row itself, the baseline of a planner variant."""
     base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
             "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6",
             "--no-ldp-goal", "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"]
-    plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+    return base, planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+
+
+def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs):
+    base, plain = _plain_ldp_row(wm_runs)
     dirs = sorted((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
     args = planning.parser().parse_args([*base, "--ldp-proprio-readout", "metric"])
     r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
@@ -264,10 +269,7 @@ def test_a_proprio_readout_planner_is_its_own_planner_and_rows(results, wm_runs)
 
 
 def test_a_resized_ldp_planner_is_its_own_planner_and_rows(results, wm_runs):
-    base = [*TINY, "--cem-tasks", "--ldp-tasks", "wall", "--wm-runs", str(wm_runs), "--ldp-steps", "5",
-            "--ldp-horizon", "3", "--ldp-execute", "2", "--ldp-diffusion-steps", "4", "--max-steps", "6",
-            "--no-ldp-goal", "--methods", "tcwm", "--seeds", "0", "--baselines", "--protocol", "strict"]
-    plain = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, planning.parser().parse_args(base))
+    base, plain = _plain_ldp_row(wm_runs)
     dirs = set((wm_runs / "wall" / "tcwm-s0").glob("ldp-*"))
     args = planning.parser().parse_args([*base, "--ldp-planner-hidden", "64", "--ldp-planner-depth", "2"])
     r = planning.run_row("wall", "strict", "ldp-nogoal", "tcwm", 0, args)
