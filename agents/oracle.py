@@ -11,7 +11,9 @@ planner (or its budget) is.
 The rollouts use the task's own ``set_state``, which restores everything the tasks define
 as state (Wall, PointMaze, DMC exactly; Push-T its bodies' poses and velocities, not the
 physics engine's contact cache), and the state is restored after each candidate, so the
-episode continues exactly where it was.
+episode continues exactly where it was. Candidates advance with ``task.simulate``, the
+task's step without its reward and info (on Push-T it skips the goal-zone coverage, about
+40 % of a step), so the states reached are exactly ``step``'s.
 
 Example:
     >>> agent = OracleAgent(wm, CEMConfig(samples=100, iterations=5), env)   # doctest: +SKIP
@@ -72,9 +74,9 @@ def restored_state(task: Any) -> Iterator[np.ndarray]:
 
 
 def replay(task: Any, env_actions: np.ndarray) -> None:
-    """Step the task through ``env_actions (T, A)`` (no rendering, no env bookkeeping)."""
+    """Step the task through ``env_actions (T, A)`` (no rendering, no env bookkeeping: ``task.simulate``)."""
     for a in env_actions:
-        task.step(a)
+        task.simulate(a)
 
 
 def simulator_goal_cost(task: Any, goal: np.ndarray, frameskip: int) -> CostFn:

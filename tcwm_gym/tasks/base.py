@@ -105,6 +105,15 @@ class Task(abc.ABC):
     def step(self, action: np.ndarray) -> StepResult:
         """Apply a normalised action in ``[-1, 1]^action_dim`` for one step."""
 
+    def simulate(self, action: np.ndarray) -> None:
+        """Advance the simulator by one :meth:`step` without its reward or info.
+
+        The state afterwards is exactly :meth:`step`'s; planners that roll candidates out
+        in the simulator (the oracle, the simulator check) call this, and tasks whose
+        ``step`` does costly bookkeeping (Push-T's coverage) override it.
+        """
+        self.step(action)
+
     # -- observations ------------------------------------------------------
     @abc.abstractmethod
     def render(self) -> np.ndarray:

@@ -136,6 +136,25 @@ class PushTTask(Task):
             info={"coverage": float(info["coverage"]), "success": bool(info["is_success"])},
         )
 
+    def simulate(self, action: np.ndarray) -> None:
+        """:meth:`step`'s physics alone: the PD-controlled pusher and the pymunk substeps.
+
+        gym-pusht's ``step`` also computes the goal-zone coverage (a shapely polygon
+        intersection) and an observation; both read the state without changing it, and
+        they take about 40 % of a step, which the oracle's rollouts (hundreds of thousands of
+        steps per plan) need not pay.
+        """
+        from pymunk.vec2d import Vec2d
+
+        env = self._require_reset()
+        target = (self.check_action(action) + 1.0) * (_RAW / 2)
+        env.n_contact_points = 0
+        env._last_action = target
+        for _ in range(int(1 / (env.dt * env.control_hz))):  # as gym-pusht's step
+            accel = env.k_p * (target - env.agent.position) + env.k_v * (Vec2d(0, 0) - env.agent.velocity)
+            env.agent.velocity += accel * env.dt
+            env.space.step(env.dt)
+
     # -- observations ------------------------------------------------------
     def render(self) -> np.ndarray:
         import cv2

@@ -224,3 +224,25 @@ def test_angle_diff_is_the_shorter_way_round():
     assert angle_diff(0.1, 2 * np.pi - 0.1) == pytest.approx(0.2)
     assert angle_diff(7 * np.pi, 0.0) == pytest.approx(np.pi)
     assert angle_diff(-0.3, 0.2) == pytest.approx(0.5) and angle_diff(1.0, 1.0) == 0.0
+
+
+def test_simulate_is_step_without_the_bookkeeping():
+    """The oracle's rollouts call ``simulate``: it must leave exactly ``step``'s state, contacts included."""
+    task = PushTTask(image_size=SIZE)
+    task.reset(seed=3)
+    start = _state(agent=(200.0, 256.0), block=(256.0, 256.0, 0.3))
+    rng = np.random.default_rng(0)
+    pushes = [_towards_block] * 6 + [lambda t: rng.uniform(-1, 1, 2)] * 6
+    states = {}
+    for how in ("step", "simulate"):
+        task.set_state(start)
+        rng = np.random.default_rng(0)
+        traj = []
+        for push in pushes:
+            getattr(task, how)(push(task))
+            traj.append(task.get_state())
+        states[how] = np.array(traj)
+    np.testing.assert_array_equal(states["simulate"], states["step"])
+    assert np.abs(states["step"][-1, 2:5] - start[2:5]).max() > 1.0  # the pusher did move the block
+    with pytest.raises(ValueError, match="action must have shape"):
+        task.simulate(np.zeros(3))
