@@ -58,7 +58,7 @@ from typing import Any
 
 from benchmarks import common
 from benchmarks.common import QuietGuard, add_quiet_args, keep_row, kept_row, kept_rows, stamp
-from benchmarks.planning_ldp import keep_loss_curve, ldp_data, ldp_settings, ldp_used, train_ldp_for
+from benchmarks.planning_ldp import data_tag, keep_loss_curve, ldp_data, ldp_settings, ldp_used, train_ldp_for
 from benchmarks.planning_models import checkpoint, recipe_of
 from tcwm_gym.world_model.checkpoint import header_digest
 
@@ -108,6 +108,13 @@ OWN_ROWS = {"substeps": None, "contact": None, "start_velocity": "rest", "sample
 their ids)."""
 
 
+def goal_dataset(args: argparse.Namespace, task: str | None) -> Path | None:
+    """The dataset ``--goal-dataset TASK=PATH`` names for ``task`` (``None``: each checkpoint's own held-out split)."""
+    named = common.named_paths(getattr(args, "goal_dataset", None) or [], "--goal-dataset", "TASK=PATH",
+                               "pusht=runs/pusht_goals_s2.h5")
+    return named.get(task)
+
+
 def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str | None = None) -> dict[str, Any]:
     """What the rows of one (task, protocol) ask for (``None`` = the protocol's value).
 
@@ -123,6 +130,8 @@ def requested(args: argparse.Namespace, protocol: str, ldp_task: bool, task: str
             base[key] = getattr(args, key)
     if (recipe := recipe_of(args.wm_runs)) is not None:  # another recipe's models: rows of their own
         base["recipe"] = recipe
+    if (goals := goal_dataset(args, task)) is not None:  # dinowm goals from a dataset no model trained on
+        base["goal_dataset"] = data_tag(goals)
     if ldp_task:
         return {**base, "ldp": {k: v for k, v in ldp_settings(args, True, task).items() if k != "goal_conditioned"}}
     # dinowm plans over its goal distance (horizon = execute = goal_h); --horizon is strict's.
@@ -214,12 +223,16 @@ def run_row(task: str, protocol: str, planner: str, method: str, seed: int, args
                          episode_log=str(episode_rows(key, partial=True)),
                          substeps=want.get("substeps"), contact=want.get("contact"),
                          start_velocity=want.get("start_velocity", "rest"), sampler=want.get("sampler", "task"),
+                         **({} if (goals := goal_dataset(args, task)) is None else
+                            {"dataset": str(goals), "goal_source": "dataset"}),
                          **({"perturb": want["perturb"]} if "perturb" in want else {}))
     with QuietGuard.from_args(args).section(threads=1) as timing:  # time_per_plan_s is a timing
         s = run_plan_eval(cfg, progress=False)
     shutil.copyfile(Path(s["out"]) / "episodes.csv", episode_rows(key))
     ldp = None if ldp_dir is None else ldp_used(ldp_dir)
     used = used_settings(planner, s, ldp)
+    if "goal_dataset" in want:  # `<file>:<episodes>` of --goal-dataset
+        used["goal_dataset"] = want["goal_dataset"]
     if ldp is not None and "data" in want["ldp"]:  # `<file>:<episodes>` of --ldp-data, beside demos=
         used["data"] = want["ldp"]["data"]
     low, high = s["success_ci95"]
@@ -289,6 +302,7 @@ def budget_label(want: dict[str, Any]) -> str:
         f"-ct{want['contact']}" if "contact" in want else "") + (
         f"-sv{want['start_velocity']}" if "start_velocity" in want else "") + (
         f"-sm{want['sampler']}" if "sampler" in want else "") + (
+        f"-gd{Path(want['goal_dataset'].rsplit(':', 1)[0]).stem}" if "goal_dataset" in want else "") + (
         f"-es{want['seed']}" if want.get("seed", EPISODE_SEED) != EPISODE_SEED else "")
     if "ldp" in want:
         ldp = want["ldp"]
@@ -381,6 +395,11 @@ def parser() -> argparse.ArgumentParser:
                    help="width of the LDP planner's residual MLP (another value: rows of their own, budget `-w<W>x<D>`)")
     p.add_argument("--ldp-planner-depth", type=int, default=ldp.planner_depth,
                    help="residual FiLM blocks of the LDP planner (another value: rows of their own)")
+    p.add_argument("--goal-dataset", nargs="*", default=[], metavar="TASK=PATH",
+                   help="dinowm goals: segments of every episode of this dataset of the task instead of each "
+                        "checkpoint's held-out split (or Wall's / PointMaze's sampler), so models trained on different "
+                        "data plan towards the same goals (collect it with a seed none of them was trained on); rows "
+                        "of their own, budget `-gd<stem>`")
     p.add_argument("--ldp-data", nargs="*", default=[], metavar="TASK=PATH",
                    help="train LDP on this dataset of the task (e.g. more demos, `tcwm merge`) instead of the world "
                         "model's own; its token cache must exist (`tcwm embed`)")

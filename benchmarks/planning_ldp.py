@@ -18,7 +18,7 @@ from typing import Any
 from benchmarks import common
 from tcwm_gym.world_model.checkpoint import header_digest
 
-__all__ = ["ldp_data", "ldp_settings", "train_ldp_for", "keep_loss_curve", "ldp_used"]
+__all__ = ["ldp_data", "data_tag", "ldp_settings", "train_ldp_for", "keep_loss_curve", "ldp_used"]
 
 
 def ldp_data(args: argparse.Namespace, task: str | None) -> Path | None:
@@ -29,7 +29,7 @@ def ldp_data(args: argparse.Namespace, task: str | None) -> Path | None:
 
 
 @lru_cache(maxsize=None)
-def _data_tag(path: Path) -> str:
+def data_tag(path: Path) -> str:
     """``<file name>:<episodes>`` of a dataset, opened once per process (every row of a task asks)."""
     from tcwm_gym.data import OfflineDataset
 
@@ -51,7 +51,7 @@ def ldp_settings(args: argparse.Namespace, goal: bool, task: str | None = None) 
     if any(v != getattr(LDPConfig, k) for k, v in size.items()):  # likewise: only a resized planner names its size
         out.update(size)
     if (data := ldp_data(args, task)) is not None:  # name and size: another dataset is another planner and row
-        out["data"] = _data_tag(data)
+        out["data"] = data_tag(data)
     return out
 
 

@@ -497,3 +497,24 @@ def test_another_episode_seed_is_rows_of_their_own_on_fresh_episodes(results, wm
     assert "episode_seed=1000" in row["settings"]
     with planning.episode_rows(f"wall-strict-random-none-s0-{row['settings_id']}").open() as fh:
         assert [int(r["seed"]) for r in csv.DictReader(fh)] == list(range(1000, 1000 + row["episodes"]))
+
+
+def test_a_goal_dataset_gives_rows_of_their_own_with_goals_from_its_episodes(results, wm_runs):
+    """`--goal-dataset TASK=PATH`: dinowm goals from every episode of that file, as rows of their own."""
+    from tcwm_gym.world_model.checkpoint import read_header
+
+    data = read_header(wm_runs / "wall" / "tcwm-s0" / "best.safetensors")["train"]["dataset"]
+    base = [*TINY, "--wm-runs", str(wm_runs), "--protocol", "dinowm", "--cem-tasks", "wall", "--methods",
+            "--baselines", "random", "--seeds", "0"]
+    plain = planning.parser().parse_args(base)
+    other = planning.parser().parse_args([*base, "--goal-dataset", f"wall={data}"])
+    assert "goal_dataset" not in planning.requested(plain, "dinowm", False, "wall")  # the default keeps its ids
+    want = planning.requested(other, "dinowm", False, "wall")
+    assert want["goal_dataset"] == "dots.h5:5" and planning.budget_label(want).endswith("-gddots")
+    assert "goal_dataset" not in planning.requested(other, "dinowm", False, "pointmaze")  # named for wall only
+    row = planning.run_row("wall", "dinowm", "random", "none", 0, other)
+    assert row["budget"].endswith("-gddots") and row["settings_id"] == planning.settings_id(want)
+    assert "goal_source=dataset" in row["settings"] and "goal_dataset=dots.h5:5" in row["settings"]
+    assert planning.run_row("wall", "dinowm", "random", "none", 0, plain)["settings_id"] != row["settings_id"]
+    with pytest.raises(SystemExit, match="TASK=PATH"):
+        planning.goal_dataset(planning.parser().parse_args([*base, "--goal-dataset", "wall"]), "wall")
