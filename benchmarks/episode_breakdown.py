@@ -22,13 +22,12 @@ the columns existed are left out; ``python -m benchmarks.planning ... --rerun`` 
 from __future__ import annotations
 
 import argparse
-import csv
 import logging
 from typing import Any
 
 from agents.episode_stats import NEAR_M
 from benchmarks.common import kept_rows, write_results
-from benchmarks.planning import episode_rows, row_key
+from benchmarks.planning import kept_episodes
 
 __all__ = ["OUTCOMES", "PUSHED_M", "outcome", "breakdown", "main"]
 
@@ -50,20 +49,12 @@ def outcome(ep: dict[str, Any]) -> str:
 
 def breakdown(row: dict[str, Any]) -> dict[str, Any] | None:
     """Outcome counts of one kept planning row, or ``None`` if its episodes lack the columns."""
-    key = row_key(row["task"], row["protocol"], row["planner"], row["method"], row["wm_seed"], row["settings_id"])
-    path = episode_rows(key)
-    if not path.exists():
-        return None
-    with path.open(newline="") as fh:
-        eps = list(csv.DictReader(fh))
+    eps = kept_episodes(row)
     if not eps or any(not e.get("min_eef_object_m") for e in eps):
         return None
     counts = {o: 0 for o in OUTCOMES}
     for e in eps:
         counts[outcome(e)] += 1
-    if counts["success"] != int(row["successes"]):
-        raise ValueError(f"{path} holds {counts['success']} successes but its row {key} says {row['successes']}; "
-                         "re-run the row with `python -m benchmarks.planning ... --rerun`")
     return {"task": row["task"], "protocol": row["protocol"], "planner": row["planner"], "method": row["method"],
             "wm_seed": row["wm_seed"], "budget": row["budget"], "episodes": len(eps), **counts,
             "mean_min_eef_object_m": round(sum(float(e["min_eef_object_m"]) for e in eps) / len(eps), 4),

@@ -27,13 +27,12 @@ settings are the model row's. It runs nothing.
 from __future__ import annotations
 
 import argparse
-import csv
 import logging
 from math import comb
 from typing import Any
 
 from benchmarks.common import group_rows, kept_rows, write_results
-from benchmarks.planning import BASELINES, episode_rows, row_key
+from benchmarks.planning import BASELINES, kept_episodes
 
 __all__ = ["PAIRS", "mcnemar_p", "episode_successes", "pair", "pooled", "main"]
 
@@ -51,28 +50,22 @@ def mcnemar_p(b: int, c: int) -> float:
     return min(1.0, 2 * tail)
 
 
-def episode_successes(row: dict[str, Any]) -> dict[int, bool]:
-    """``episode seed -> success`` of one kept row, checked against the row's own count.
+def episode_successes(row: dict[str, Any]) -> dict[int, bool] | None:
+    """``episode seed -> success`` of one kept row (``None`` where it has no episode table).
 
     Raises:
-        FileNotFoundError: the row's ``episodes.csv`` is missing.
         ValueError: the episode table disagrees with the row's success count.
     """
-    key = row_key(row["task"], row["protocol"], row["planner"], row["method"], row["wm_seed"], row["settings_id"])
-    path = episode_rows(key)
-    if not path.exists():
-        raise FileNotFoundError(f"{path} is missing; re-run the row with `python -m benchmarks.planning ... --rerun`")
-    with path.open(newline="") as fh:
-        out = {int(e["seed"]): str(e["success"]) == "True" for e in csv.DictReader(fh)}
-    if sum(out.values()) != int(row["successes"]):
-        raise ValueError(f"{path} holds {sum(out.values())} successes but its row {key} says {row['successes']}; "
-                         "re-run the row with `python -m benchmarks.planning ... --rerun`")
-    return out
+    eps = kept_episodes(row)
+    return None if eps is None else {int(e["seed"]): str(e["success"]) == "True" for e in eps}
 
 
-def pair(model: dict[str, Any], oracle: dict[str, Any]) -> dict[str, Any]:
-    """The paired counts of one model row and its oracle row over the episodes both ran."""
+def pair(model: dict[str, Any], oracle: dict[str, Any]) -> dict[str, Any] | None:
+    """The paired counts of one model row and its oracle row over the episodes both ran
+    (``None`` where either lacks its episode table: rows kept before the tables existed)."""
     m, o = episode_successes(model), episode_successes(oracle)
+    if m is None or o is None:
+        return None
     shared = sorted(set(m) & set(o))
     counts = dict.fromkeys(PAIRS, 0)
     for s in shared:
@@ -107,12 +100,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     lines = []
     for r in rows:
         o = oracles.get((r["task"], r["protocol"], r["settings_id"], r["wm_seed"]))
-        if o is None or r["planner"] in BASELINES:
-            continue
-        try:
-            lines.append(pair(r, o))
-        except FileNotFoundError as err:  # rows kept before episode tables existed
-            log.info("skipped: %s", err)
+        if o is not None and r["planner"] not in BASELINES and (line := pair(r, o)) is not None:
+            lines.append(line)
     out = []
     for group in group_rows(lines, "task", "protocol", "planner", "method", "budget").values():
         out += group + ([pooled(group)] if len(group) > 1 else [])

@@ -50,6 +50,7 @@ requested settings, and are reused only while the checkpoint is unchanged; besid
 from __future__ import annotations
 
 import argparse
+import csv
 import logging
 import re
 import shutil
@@ -91,6 +92,24 @@ def episode_rows(key: str, partial: bool = False) -> Path:
     """
     # common.RESULTS is read at call time: tests redirect the results folder
     return common.RESULTS / "planning_runs" / f"{key}.{'partial.jsonl' if partial else 'episodes.csv'}"
+
+
+def kept_episodes(row: dict[str, Any]) -> list[dict[str, str]] | None:
+    """The episode table of one kept row as read from its ``episodes.csv`` (``None`` where the row has none).
+
+    Raises:
+        ValueError: the table's successes disagree with the row's count (re-run the row).
+    """
+    key = row_key(row["task"], row["protocol"], row["planner"], row["method"], row["wm_seed"], row["settings_id"])
+    path = episode_rows(key)
+    if not path.exists():
+        return None
+    with path.open(newline="") as fh:
+        eps = list(csv.DictReader(fh))
+    if (n := sum(str(e["success"]) == "True" for e in eps)) != int(row["successes"]):
+        raise ValueError(f"{path} holds {n} successes but its row {key} says {row['successes']}; "
+                         "re-run the row with `python -m benchmarks.planning ... --rerun`")
+    return eps
 
 
 def model_identity(ckpt: Path) -> dict[str, Any]:
